@@ -1,0 +1,14 @@
+"""Built-in scenes: TOML parameter files beside small particle builders (installed as sphwarp.scenes)."""
+
+from __future__ import annotations
+
+from sphwarp.config import Config
+from sphwarp.particles import Particles
+
+from . import ball, expansion_1d
+
+
+def build(config: Config) -> Particles:
+    """Initial particles for a validated config."""
+    builders = {"expansion_1d": expansion_1d.build, "disk": ball.build, "sphere": ball.build}
+    return builders[config.builder](config)

@@ -1,0 +1,22 @@
+"""Disk (2D, paper section 4, Figs 7-8; SPEC section 6) and its 3D counterpart, the sphere.
+
+Cell centres of a grid of spacing dp on [-R, R]^D, kept where r <= R (1976 particles for the
+paper's 50 x 50 disk), at rest with uniform density rho_init, mass rho_init dp^D.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sphwarp.config import Config
+from sphwarp.particles import Particles, jitter, lattice
+
+
+def build(c: Config) -> Particles:
+    x = lattice(c.dim, c.radius, c.dp)
+    x = x[np.linalg.norm(x, axis=1) <= c.radius * (1.0 + 1e-12)]
+    x = jitter(x, c.noise, c.dp, c.seed)
+    n = len(x)
+    return Particles(
+        x=x, v=np.zeros_like(x), rho=np.full(n, c.rho_init), m=np.full(n, c.rho_init * c.dp**c.dim)
+    )

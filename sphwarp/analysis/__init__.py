@@ -1,0 +1,1 @@
+"""Exact solutions and diagnostics for the paper's test problems."""

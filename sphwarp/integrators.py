@@ -1,0 +1,154 @@
+"""Time integrators (paper Appendix (A1)-(A8) and the two variants of section 4).
+
+Each integrator advances a :class:`sphwarp.simulation.Simulation` by one step of ``dt`` using only
+``sim.evaluate`` (the right-hand side) and the linear-combination kernel :func:`lincomb`, so the
+algorithms read like the paper's equations.  Drift velocities are the XSPH ones (4.14) where the
+scene enables XSPH (``sim.move`` adds the correction), else the velocity itself.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def _lincomb(
+    out: wp.array(dtype=Any),
+    a: wp.array(dtype=Any),
+    b: wp.array(dtype=Any),
+    cb: float,
+    c: wp.array(dtype=Any),
+    cc: float,
+):
+    i = wp.tid()
+    out[i] = a[i] + cb * b[i] + cc * c[i]
+
+
+@wp.kernel
+def _move_xsph(
+    out: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    dv: wp.array(dtype=wp.vec3),
+    cv: float,
+    f: wp.array(dtype=wp.vec3),
+    cf: float,
+):
+    i = wp.tid()
+    out[i] = x[i] + cv * (v[i] + dv[i]) + cf * f[i]
+
+
+def lincomb(out: wp.array, a: wp.array, b: wp.array, cb: float, c: wp.array, cc: float) -> None:
+    """out = a + cb * b + cc * c, elementwise (``out`` may alias ``a``)."""
+    wp.launch(_lincomb, dim=out.shape[0], inputs=[out, a, b, float(cb), c, float(cc)], device=out.device)
+
+
+def move(out: wp.array, x: wp.array, v: wp.array, dv, cv: float, f: wp.array, cf: float) -> None:
+    """out = x + cv (v + dv) + cf f: a drift with velocity v plus the XSPH correction dv (or None)."""
+    if dv is None:
+        lincomb(out, x, v, cv, f, cf)
+    else:
+        wp.launch(_move_xsph, dim=out.shape[0], inputs=[out, x, v, dv, float(cv), f, float(cf)], device=out.device)
+
+
+class PaperPC:
+    """The paper's predictor-corrector (A4)-(A8).
+
+    predictor: v = v0 + dt F0, r = r0 + dt v0 + dt^2/2 F0, rho = rho0 + dt D0;
+    corrector: v += dt/2 (F - F0), rho += dt/2 (D - D0); r is not corrected.
+    ``evals = 2`` evaluates F0, D0 afresh at the corrected state (two evaluations per step);
+    ``evals = 1`` reuses this step's predicted-state F, D as the next F0, D0.
+    """
+
+    name = "paper_pc"
+
+    def __init__(self, evals: int = 2):
+        self.evals = evals
+
+    def step(self, sim, dt: float) -> None:
+        s = sim.buf
+        if not sim.derivatives_valid:
+            sim.evaluate(s.x, s.v, s.rho, s.F0, s.D0, s.W0)
+        wp.copy(s.x0, s.x)
+        wp.copy(s.v0, s.v)
+        wp.copy(s.rho0, s.rho)
+        move(s.x, s.x0, s.v0, sim.xsph(s.W0), dt, s.F0, 0.5 * dt * dt)  # (A5)
+        lincomb(s.v, s.v0, s.F0, dt, s.F0, 0.0)  # (A4)
+        lincomb(s.rho, s.rho0, s.D0, dt, s.D0, 0.0)  # (A6)
+        sim.evaluate(s.x, s.v, s.rho, s.F, s.D, s.W)
+        lincomb(s.v, s.v, s.F, 0.5 * dt, s.F0, -0.5 * dt)  # (A7)
+        lincomb(s.rho, s.rho, s.D, 0.5 * dt, s.D0, -0.5 * dt)  # (A8)
+        if self.evals == 1:
+            s.swap_derivatives()
+            sim.derivatives_valid = True
+        else:
+            sim.derivatives_valid = False
+
+
+class MidpointPC:
+    """Mid-point predictor-corrector (section 4's first alternative): two evaluations per step.
+
+    half step: r = r0 + dt/2 w0, v = v0 + dt/2 F0, rho = rho0 + dt/2 D0, evaluate F, D, w there;
+    full step: r = r0 + dt w, v = v0 + dt F, rho = rho0 + dt D  (w the drift velocity).
+    """
+
+    name = "midpoint"
+    evals = 2
+
+    def step(self, sim, dt: float) -> None:
+        s = sim.buf
+        sim.evaluate(s.x, s.v, s.rho, s.F0, s.D0, s.W0)
+        wp.copy(s.x0, s.x)
+        wp.copy(s.v0, s.v)
+        wp.copy(s.rho0, s.rho)
+        move(s.x, s.x0, s.v0, sim.xsph(s.W0), 0.5 * dt, s.F0, 0.0)
+        lincomb(s.v, s.v0, s.F0, 0.5 * dt, s.F0, 0.0)
+        lincomb(s.rho, s.rho0, s.D0, 0.5 * dt, s.D0, 0.0)
+        sim.evaluate(s.x, s.v, s.rho, s.F, s.D, s.W)
+        move(s.x, s.x0, s.v, sim.xsph(s.W), dt, s.F, 0.0)
+        lincomb(s.v, s.v0, s.F, dt, s.F, 0.0)
+        lincomb(s.rho, s.rho0, s.D, dt, s.D, 0.0)
+        sim.derivatives_valid = False
+
+
+class LeapfrogPC:
+    """Leap-frog (drift-kick-drift) predictor-corrector (section 4's second alternative).
+
+    One evaluation per step, at the half step: r_1/2 = r0 + dt/2 w0, with v and rho predicted
+    there from the previous step's derivatives (v* = v0 + dt/2 F_prev, rho* = rho0 + dt/2 D_prev);
+    then v1 = v0 + dt F_1/2, rho1 = rho0 + dt D_1/2 and r1 = r_1/2 + dt/2 w1, where w1 is v1 plus
+    the XSPH correction of the half step (w = v without XSPH).
+    """
+
+    name = "leapfrog"
+    evals = 1
+
+    def step(self, sim, dt: float) -> None:
+        s = sim.buf
+        if not sim.derivatives_valid:  # first step: derivatives at the initial state
+            sim.evaluate(s.x, s.v, s.rho, s.F0, s.D0, s.W0)
+        wp.copy(s.v0, s.v)
+        wp.copy(s.rho0, s.rho)
+        move(s.x, s.x, s.v0, sim.xsph(s.W0), 0.5 * dt, s.F0, 0.0)  # r_1/2
+        lincomb(s.v, s.v0, s.F0, 0.5 * dt, s.F0, 0.0)
+        lincomb(s.rho, s.rho0, s.D0, 0.5 * dt, s.D0, 0.0)
+        sim.evaluate(s.x, s.v, s.rho, s.F, s.D, s.W)
+        lincomb(s.v, s.v0, s.F, dt, s.F, 0.0)
+        lincomb(s.rho, s.rho0, s.D, dt, s.D, 0.0)
+        move(s.x, s.x, s.v, sim.xsph(s.W), 0.5 * dt, s.F, 0.0)
+        s.swap_derivatives()
+        sim.derivatives_valid = True
+
+
+def make_integrator(name: str, pc_evals: int = 2):
+    if name == "paper_pc":
+        return PaperPC(pc_evals)
+    if name == "midpoint":
+        return MidpointPC()
+    if name == "leapfrog":
+        return LeapfrogPC()
+    raise ValueError(f"unknown integrator {name!r}")

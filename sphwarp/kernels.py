@@ -1,0 +1,67 @@
+"""Cubic-spline smoothing kernel (SPEC section 1; Monaghan & Lattanzio 1985).
+
+    W(r, h) = sigma_D / h^D * w(q),  q = r / h, support 2h
+    w(q) = 1 - 3/2 q^2 + 3/4 q^3     0 <= q < 1
+    w(q) = (2 - q)^3 / 4             1 <= q < 2
+    sigma_1 = 2/3, sigma_2 = 10/(7 pi), sigma_3 = 1/pi
+
+The dimension enters only through the normalisation ``norm = sigma_D / h^D``, which the
+host computes once per smoothing-length change (:func:`kernel_norm`) and passes to the
+device functions, so one source serves 1D, 2D and 3D.  ``cubic_w``/``cubic_dwdr`` are the
+device versions used by every SPH term; ``cubic_w_np``/``cubic_dwdr_np`` are NumPy twins
+for host-side checks and analysis.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+SIGMA = {1: 2.0 / 3.0, 2: 10.0 / (7.0 * math.pi), 3: 1.0 / math.pi}
+
+
+def kernel_norm(dim: int, h: float) -> float:
+    """sigma_D / h^D for the cubic spline in ``dim`` dimensions."""
+    if dim not in SIGMA:
+        raise ValueError(f"dimension must be 1, 2 or 3, got {dim}")
+    return SIGMA[dim] / h**dim
+
+
+@wp.func
+def cubic_w(r: float, h: float, norm: float):
+    """Kernel value W(r, h); ``norm`` = sigma_D / h^D (SPEC section 1)."""
+    q = r / h
+    if q < 1.0:
+        return norm * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+    if q < 2.0:
+        t = 2.0 - q
+        return norm * 0.25 * t * t * t
+    return 0.0
+
+
+@wp.func
+def cubic_dwdr(r: float, h: float, norm: float):
+    """Radial derivative dW/dr; grad_a W_ab = dW/dr * r_ab / r (SPEC section 1)."""
+    q = r / h
+    if q < 1.0:
+        return norm / h * (-3.0 * q + 2.25 * q * q)
+    if q < 2.0:
+        t = 2.0 - q
+        return -norm / h * 0.75 * t * t
+    return 0.0
+
+
+def cubic_w_np(r, h: float, dim: int):
+    """NumPy kernel value, same formula as :func:`cubic_w`."""
+    q = np.asarray(r, dtype=np.float64) / h
+    w = np.where(q < 1.0, 1.0 - 1.5 * q**2 + 0.75 * q**3, np.where(q < 2.0, 0.25 * (2.0 - q) ** 3, 0.0))
+    return kernel_norm(dim, h) * w
+
+
+def cubic_dwdr_np(r, h: float, dim: int):
+    """NumPy radial derivative, same formula as :func:`cubic_dwdr`."""
+    q = np.asarray(r, dtype=np.float64) / h
+    d = np.where(q < 1.0, -3.0 * q + 2.25 * q**2, np.where(q < 2.0, -0.75 * (2.0 - q) ** 2, 0.0))
+    return kernel_norm(dim, h) / h * d

@@ -1,0 +1,51 @@
+"""Host-side initial particle sets, produced by the scene builders."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Particles:
+    """Initial particles in ``dim`` dimensions (float64 NumPy arrays).
+
+    ``x``, ``v``: (N, D); ``rho``, ``m``: (N,).
+    """
+
+    x: np.ndarray
+    v: np.ndarray
+    rho: np.ndarray
+    m: np.ndarray
+
+    def __post_init__(self):
+        n, d = self.x.shape
+        if self.v.shape != (n, d) or self.rho.shape != (n,) or self.m.shape != (n,):
+            raise ValueError("inconsistent particle array shapes")
+        if n == 0:
+            raise ValueError("the scene has no particles")
+
+    @property
+    def n(self) -> int:
+        return self.x.shape[0]
+
+    @property
+    def dim(self) -> int:
+        return self.x.shape[1]
+
+
+def lattice(dim: int, half_width: float, dp: float) -> np.ndarray:
+    """Cell centres of a square/cubic grid of spacing ``dp`` on [-half_width, half_width]^dim."""
+    cells = int(round(2.0 * half_width / dp))
+    c = -half_width + (np.arange(cells) + 0.5) * dp
+    grids = np.meshgrid(*([c] * dim), indexing="ij")
+    return np.stack([g.ravel() for g in grids], axis=1)
+
+
+def jitter(x: np.ndarray, noise: float, dp: float, seed: int) -> np.ndarray:
+    """Uniform random displacement in [-noise, noise] dp per axis, reproducible from ``seed``."""
+    if noise == 0.0:
+        return x
+    rng = np.random.default_rng(seed)
+    return x + rng.uniform(-noise, noise, size=x.shape) * dp

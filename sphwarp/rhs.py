@@ -1,0 +1,175 @@
+"""Right-hand side of the fluid equations, assembled from :mod:`sphwarp.equations`.
+
+One kernel factory builds a fused per-particle gather loop (momentum (2.1) with (2.4),
+continuity (3.2), XSPH (4.14)) specialised at compile time by ``wp.static`` on the features a
+scene enables, so a disabled term costs nothing.  Positions are ``vec3`` in every dimension
+(unused components stay 0), which keeps a single source for 1D, 2D and 3D; the dimension only
+enters the kernel normalisation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+from .eos import eos_funcs
+from .equations import (
+    artificial_pressure_pair,
+    artificial_viscosity,
+    continuity_term,
+    pressure_term,
+    tensile_factor,
+    xsph_term,
+)
+from .kernels import cubic_dwdr, cubic_w
+
+
+@dataclass(frozen=True)
+class Features:
+    """Which terms a kernel computes; each distinct value compiles one kernel."""
+
+    viscosity: bool = True
+    visc_all_pairs: bool = False
+    artificial_pressure: bool = True
+    xsph: bool = False
+    body_force: bool = False
+
+
+_EOS_CACHE: dict = {}
+_RHS_CACHE: dict = {}
+
+
+def eos_kernel(kind: str):
+    """Kernel filling P/rho^2 and c_s per particle for the named EOS (2.2) or (4.1)."""
+    if kind in _EOS_CACHE:
+        return _EOS_CACHE[kind]
+    pressure, sound_speed = eos_funcs(kind)
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def eos_pass(
+        rho: wp.array(dtype=float),
+        rho0: float,
+        c0: float,
+        gamma: float,
+        p: wp.array(dtype=float),
+        pr2: wp.array(dtype=float),
+        cs: wp.array(dtype=float),
+    ):
+        i = wp.tid()
+        r = rho[i]
+        pi = pressure(r, rho0, c0, gamma)
+        p[i] = pi
+        pr2[i] = pi / (r * r)
+        cs[i] = sound_speed(r, rho0, c0, gamma)
+
+    _EOS_CACHE[kind] = eos_pass
+    return eos_pass
+
+
+def fluid_rhs_kernel(f: Features):
+    """The fused fluid right-hand side for a feature set (cached per set).
+
+    Outputs dv/dt (2.1)+(2.4)+g and d rho/dt (3.2); with XSPH on, also the XSPH velocity
+    correction ``xsph_eps`` times the sum of (4.14), so dr/dt = v_a + dxsph_a.
+    """
+    if f in _RHS_CACHE:
+        return _RHS_CACHE[f]
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def fluid_rhs(
+        grid: wp.uint64,
+        x: wp.array(dtype=wp.vec3),
+        v: wp.array(dtype=wp.vec3),
+        rho: wp.array(dtype=float),
+        m: wp.array(dtype=float),
+        pr2: wp.array(dtype=float),
+        cs: wp.array(dtype=float),
+        h: float,
+        norm: float,
+        inv_w_dp: float,
+        eps: float,
+        n: float,
+        pos_rule: int,
+        alpha: float,
+        beta: float,
+        xsph_eps: float,
+        g: wp.vec3,
+        dvdt: wp.array(dtype=wp.vec3),
+        drhodt: wp.array(dtype=float),
+        dxsph: wp.array(dtype=wp.vec3),
+    ):
+        a = wp.hash_grid_point_id(grid, wp.tid())  # cell order: neighbours are close in memory
+        xa = x[a]
+        va = v[a]
+        rho_a = rho[a]
+        pr2_a = pr2[a]
+        c_a = cs[a]
+        support2 = 4.0 * h * h
+        acc = wp.vec3(0.0)
+        drho = float(0.0)
+        xs = wp.vec3(0.0)
+        for b in wp.hash_grid_query(grid, xa, 2.0 * h):
+            r_ab = xa - x[b]
+            r2 = wp.dot(r_ab, r_ab)
+            if b != a and r2 < support2 and r2 > 0.0:
+                r = wp.sqrt(r2)
+                m_b = m[b]
+                v_ab = va - v[b]
+                grad_w = (cubic_dwdr(r, h, norm) / r) * r_ab
+                drho += continuity_term(m_b, v_ab, grad_w)
+                pr2_b = pr2[b]
+                coef = pressure_term(pr2_a, pr2_b)
+                if wp.static(f.artificial_pressure or f.xsph):
+                    w = cubic_w(r, h, norm)
+                if wp.static(f.artificial_pressure):
+                    coef += artificial_pressure_pair(pr2_a, pr2_b, eps, pos_rule) * tensile_factor(
+                        w, inv_w_dp, n
+                    )
+                if wp.static(f.viscosity):
+                    vr = wp.dot(v_ab, r_ab)
+                    if wp.static(f.visc_all_pairs):
+                        coef += artificial_viscosity(vr, r2, h, c_a, cs[b], rho_a, rho[b], alpha, beta)
+                    else:
+                        if vr < 0.0:
+                            coef += artificial_viscosity(vr, r2, h, c_a, cs[b], rho_a, rho[b], alpha, beta)
+                if wp.static(f.xsph):
+                    xs += xsph_term(m_b, rho_a, rho[b], v_ab, w)
+                acc -= (m_b * coef) * grad_w
+        if wp.static(f.body_force):
+            acc += g
+        dvdt[a] = acc
+        drhodt[a] = drho
+        if wp.static(f.xsph):
+            dxsph[a] = xsph_eps * xs
+
+    _RHS_CACHE[f] = fluid_rhs
+    return fluid_rhs
+
+
+_SIGNAL_CACHE: dict = {}
+
+
+def signal_kernel(kind: str):
+    """Kernel for the CFL rule: out[0] = max c_s, out[1] = max |v| (atomic maxima)."""
+    if kind in _SIGNAL_CACHE:
+        return _SIGNAL_CACHE[kind]
+    _, sound_speed = eos_funcs(kind)
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def max_signal(
+        v: wp.array(dtype=wp.vec3),
+        rho: wp.array(dtype=float),
+        rho0: float,
+        c0: float,
+        gamma: float,
+        out: wp.array(dtype=float),
+    ):
+        i = wp.tid()
+        wp.atomic_max(out, 0, sound_speed(rho[i], rho0, c0, gamma))
+        wp.atomic_max(out, 1, wp.length(v[i]))
+
+    _SIGNAL_CACHE[kind] = max_signal
+    return max_signal
