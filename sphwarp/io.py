@@ -1,0 +1,173 @@
+"""HDF5 output (h5py) with an XDMF companion for ParaView/VisIt.
+
+Layout (one file per run):
+  attributes  scene, config (resolved config as JSON), sphwarp_version, device, dim, n, units,
+              complete (False until the run ends normally), interrupted
+  t (F,) float64, step (F,) int64, h (F,) float64 -- per frame
+  x, v (F, N, D) float32; rho, p (F, N) float32 -- per frame
+  m (N,) float32; zeros (N,) float32 in 1D/2D (the XDMF file's missing coordinates)
+Frames are appended and flushed one by one into ``NAME.part``, which is renamed to ``NAME``
+when the writer closes (also after Ctrl-C), so a crash never leaves a half-written file in place
+of a good one and an interrupted run still leaves a readable file with the frames so far.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from . import __version__
+
+FRAME_FIELDS = {"x": 2, "v": 2, "rho": 1, "p": 1}  # dataset -> number of non-frame axes
+
+
+class OutputExists(FileExistsError):
+    pass
+
+
+class HDF5Writer:
+    """Append frames of a :class:`~sphwarp.simulation.Simulation` to an HDF5 file."""
+
+    def __init__(self, path: str | os.PathLike, sim, force: bool = False):
+        self.path = Path(path)
+        if self.path.exists() and not force:
+            raise OutputExists(f"output file {str(self.path)!r} exists: pass --force to overwrite it")
+        if not self.path.parent.exists():
+            raise FileNotFoundError(f"output folder {str(self.path.parent)!r} does not exist")
+        self.part = self.path.with_name(self.path.name + ".part")
+        self.sim = sim
+        n, d = sim.n, sim.dim
+        f = self.f = h5py.File(self.part, "w")
+        c = sim.config
+        f.attrs.update(
+            scene=c.scene,
+            config=c.to_json(),
+            sphwarp_version=__version__,
+            device=str(sim.device),
+            dim=d,
+            n=n,
+            units=c.units,
+            complete=False,
+            interrupted=False,
+        )
+        f.create_dataset("m", data=sim.masses())
+        if d < 3:  # the XDMF geometry's missing coordinates
+            f.create_dataset("zeros", data=np.zeros(n, dtype=np.float32))
+        f.create_dataset("t", shape=(0,), maxshape=(None,), dtype="f8")
+        f.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8")
+        f.create_dataset("h", shape=(0,), maxshape=(None,), dtype="f8")
+        for name, axes in FRAME_FIELDS.items():
+            shape = (n, d) if axes == 2 else (n,)
+            f.create_dataset(
+                name, shape=(0, *shape), maxshape=(None, *shape), dtype="f4", chunks=(1, *shape)
+            )
+        self.frames = 0
+
+    def write(self, sim=None) -> None:
+        """Append the current state as one frame and flush it to disk."""
+        sim = sim or self.sim
+        if self.frames and self.f["step"][-1] == sim.step_count:
+            return  # this step is written already
+        data = {"x": sim.positions(), "v": sim.velocities(), "rho": sim.densities(), "p": sim.pressures()}
+        k = self.frames
+        for name in ("t", "step", "h", *FRAME_FIELDS):
+            self.f[name].resize(k + 1, axis=0)
+        self.f["t"][k] = sim.t
+        self.f["step"][k] = sim.step_count
+        self.f["h"][k] = sim.h
+        for name, arr in data.items():
+            self.f[name][k] = arr
+        self.frames += 1
+        self.f.flush()
+
+    def close(self, complete: bool = True, interrupted: bool = False) -> Path:
+        """Finish the file (rename from .part) and write the XDMF beside it."""
+        self.f.attrs["complete"] = complete
+        self.f.attrs["interrupted"] = interrupted
+        self.f.close()
+        os.replace(self.part, self.path)
+        write_xdmf(self.path)
+        return self.path
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if self.f.id.valid:
+            self.close(complete=exc_type is None, interrupted=exc_type is KeyboardInterrupt)
+        return False
+
+
+def read_run(path: str | os.PathLike) -> dict:
+    """Load a run file into NumPy arrays plus its attributes (config parsed from JSON)."""
+    with h5py.File(path, "r") as f:
+        out = {k: f[k][()] for k in f.keys()}
+        attrs = dict(f.attrs)
+    attrs["config"] = json.loads(attrs["config"])
+    out["attrs"] = attrs
+    return out
+
+
+def write_xdmf(path: str | os.PathLike) -> Path:
+    """An XDMF 3 time series of particles (Polyvertex) referencing the HDF5 datasets."""
+    path = Path(path)
+    with h5py.File(path, "r") as f:
+        t = f["t"][()]
+        n = int(f.attrs["n"])
+        d = int(f.attrs["dim"])
+        if d < 3 and "zeros" not in f:
+            pass
+    if d < 3:
+        with h5py.File(path, "a") as f:
+            if "zeros" not in f:
+                f.create_dataset("zeros", data=np.zeros(n, dtype=np.float32))
+    h5 = path.name
+    axes = "xyz"
+
+    def slab(name, frame, comp=None, ncomp=None):
+        if comp is None:
+            return (
+                f'<DataItem ItemType="HyperSlab" Dimensions="{n}" Type="HyperSlab">'
+                f'<DataItem Dimensions="3 2" Format="XML">{frame} 0 1 1 1 {n}</DataItem>'
+                f'<DataItem Dimensions="{len(t)} {n}" NumberType="Float" Precision="4" Format="HDF">'
+                f"{h5}:/{name}</DataItem></DataItem>"
+            )
+        return (
+            f'<DataItem ItemType="HyperSlab" Dimensions="{n}" Type="HyperSlab">'
+            f'<DataItem Dimensions="3 3" Format="XML">{frame} 0 {comp} 1 1 1 1 {n} 1</DataItem>'
+            f'<DataItem Dimensions="{len(t)} {n} {ncomp}" NumberType="Float" Precision="4" Format="HDF">'
+            f"{h5}:/{name}</DataItem></DataItem>"
+        )
+
+    zeros = f'<DataItem Dimensions="{n}" NumberType="Float" Precision="4" Format="HDF">{h5}:/zeros</DataItem>'
+    grids = []
+    for k, tk in enumerate(t):
+        geo = "".join(slab("x", k, c, d) if c < d else zeros for c in range(3))
+        attrs = [
+            f'<Attribute Name="{name}" AttributeType="Scalar" Center="Node">{slab(name, k)}</Attribute>'
+            for name in ("rho", "p")
+        ]
+        attrs += [
+            f'<Attribute Name="v{axes[c]}" AttributeType="Scalar" Center="Node">{slab("v", k, c, d)}</Attribute>'
+            for c in range(d)
+        ]
+        grids.append(
+            f'<Grid Name="frame{k}" GridType="Uniform"><Time Value="{tk:.9g}"/>'
+            f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}"/>'
+            f'<Geometry GeometryType="X_Y_Z">{geo}</Geometry>{"".join(attrs)}</Grid>'
+        )
+    xml = (
+        '<?xml version="1.0" ?>\n<Xdmf Version="3.0"><Domain>'
+        '<Grid Name="particles" GridType="Collection" CollectionType="Temporal">\n'
+        + "\n".join(grids)
+        + "\n</Grid></Domain></Xdmf>\n"
+    )
+    out = path.with_suffix(".xdmf")
+    tmp = out.with_name(out.name + ".part")
+    tmp.write_text(xml)
+    os.replace(tmp, out)
+    return out
