@@ -56,8 +56,22 @@ def artificial_pressure_pair(pr2_a: float, pr2_b: float, eps: float, pos_rule: i
 
 @wp.func
 def tensile_factor(w: float, inv_w_dp: float, n: float):
-    """f_ab^n with f_ab = W(r_ab) / W(dp) (2.5), (2.6)."""
+    """f_ab^n with f_ab = W(r_ab) / W(dp) (2.5), (2.6), for any real n."""
     return wp.pow(w * inv_w_dp, n)
+
+
+def tensile_factor_int(n: int):
+    """f_ab^n of (2.6) specialised for a whole exponent n >= 1 (n - 1 products, no pow)."""
+
+    @wp.func
+    def tensile_factor_n(w: float, inv_w_dp: float, n_unused: float):
+        f = w * inv_w_dp
+        out = f
+        for _k in range(wp.static(n - 1)):
+            out = out * f
+        return out
+
+    return tensile_factor_n
 
 
 @wp.func

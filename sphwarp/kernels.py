@@ -53,6 +53,18 @@ def cubic_dwdr(r: float, h: float, norm: float):
     return 0.0
 
 
+@wp.func
+def cubic_w_dwdr(r: float, h: float, norm: float):
+    """W and dW/dr together (one q, one branch) for the loops that need both."""
+    q = r / h
+    if q < 1.0:
+        return norm * (1.0 - 1.5 * q * q + 0.75 * q * q * q), norm / h * (-3.0 * q + 2.25 * q * q)
+    if q < 2.0:
+        t = 2.0 - q
+        return norm * 0.25 * t * t * t, -norm / h * 0.75 * t * t
+    return 0.0, 0.0
+
+
 def cubic_w_np(r, h: float, dim: int):
     """NumPy kernel value, same formula as :func:`cubic_w`."""
     q = np.asarray(r, dtype=np.float64) / h

@@ -22,9 +22,10 @@ from .equations import (
     continuity_term,
     pressure_term,
     tensile_factor,
+    tensile_factor_int,
     xsph_term,
 )
-from .kernels import cubic_dwdr, cubic_w
+from .kernels import cubic_dwdr, cubic_w_dwdr
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,7 @@ class Features:
     artificial_pressure: bool = True
     xsph: bool = False
     body_force: bool = False
+    n_int: int = 0  # whole exponent n of f^n compiled in (0: any real n, via pow)
 
 
 _EOS_CACHE: dict = {}
@@ -77,6 +79,7 @@ def fluid_rhs_kernel(f: Features):
     """
     if f in _RHS_CACHE:
         return _RHS_CACHE[f]
+    f_n = tensile_factor_int(f.n_int) if f.n_int > 0 else tensile_factor
 
     @wp.kernel(module="unique", enable_backward=False)
     def fluid_rhs(
@@ -118,16 +121,16 @@ def fluid_rhs_kernel(f: Features):
                 r = wp.sqrt(r2)
                 m_b = m[b]
                 v_ab = va - v[b]
-                grad_w = (cubic_dwdr(r, h, norm) / r) * r_ab
+                if wp.static(f.artificial_pressure or f.xsph):
+                    w, dwdr = cubic_w_dwdr(r, h, norm)
+                else:
+                    dwdr = cubic_dwdr(r, h, norm)
+                grad_w = (dwdr / r) * r_ab
                 drho += continuity_term(m_b, v_ab, grad_w)
                 pr2_b = pr2[b]
                 coef = pressure_term(pr2_a, pr2_b)
-                if wp.static(f.artificial_pressure or f.xsph):
-                    w = cubic_w(r, h, norm)
                 if wp.static(f.artificial_pressure):
-                    coef += artificial_pressure_pair(pr2_a, pr2_b, eps, pos_rule) * tensile_factor(
-                        w, inv_w_dp, n
-                    )
+                    coef += artificial_pressure_pair(pr2_a, pr2_b, eps, pos_rule) * f_n(w, inv_w_dp, n)
                 if wp.static(f.viscosity):
                     vr = wp.dot(v_ab, r_ab)
                     if wp.static(f.visc_all_pairs):

@@ -40,6 +40,7 @@ def features_for(c: Config, eps: float | None = None) -> Features:
         artificial_pressure=eps > 0.0 or c.pos_rule,
         xsph=c.xsph,
         body_force=any(gk != 0.0 for gk in c.g),
+        n_int=int(c.n) if float(c.n).is_integer() and 1 <= c.n <= 16 else 0,
     )
 
 
