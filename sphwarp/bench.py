@@ -86,7 +86,9 @@ def startup_times(device: str | None = None) -> dict:
     with tempfile.TemporaryDirectory() as cache:
         for label in ("cold_start_s", "warm_start_s"):
             env = dict(os.environ, WARP_CACHE_PATH=cache)
-            r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=False)
+            r = subprocess.run(
+                [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=False
+            )
             lines = r.stdout.strip().splitlines()
             if r.returncode != 0 or not lines:
                 raise RuntimeError(f"start-up probe failed: {r.stderr.strip().splitlines()[-1:]}")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from .analysis import metrics as M
+from .analysis import metrics
 from .simulation import Simulation
 
 # (metric, description, reference from SPEC / the paper)
@@ -33,28 +33,32 @@ def _near(t: float, target: float, dt: float) -> bool:
     return abs(t - target) < 0.5 * dt
 
 
-def expansion(overrides: dict | None = None, device: str | None = None, progress: Callable | None = None) -> dict:
+def expansion(
+    overrides: dict | None = None, device: str | None = None, progress: Callable | None = None
+) -> dict:
     """Metrics of the 1D expansion (SPEC section 7) for one configuration."""
     sim = Simulation.from_scene("expansion_1d", overrides, device=device)
     c = sim.config
     x0 = sim.initial.x.ravel().copy()
-    ic = M.central_index(x0)
+    ic = metrics.central_index(x0)
     L = c.half_width
     out = {"eps": c.eps, "n": sim.n, "rho_err_max": 0.0, "t_rho_10pct": None}
     dt = sim.stable_dt()
 
     def record(s: Simulation) -> None:
-        e = abs(M.expansion_density_error(float(s.densities()[ic]), s.t, c.zeta0, c.rho0))
+        e = abs(metrics.expansion_density_error(float(s.densities()[ic]), s.t, c.zeta0, c.rho0))
         out["rho_err_max"] = max(out["rho_err_max"], e)
         if e > 0.1 and out["t_rho_10pct"] is None:
             out["t_rho_10pct"] = round(s.t, 4)
         if _near(s.t, 2.26, dt):
             x, v = s.positions(), s.velocities()
             for frac, key in ((0.8, "verr80"), (0.9, "verr90")):
-                out[key] = M.expansion_velocity_error(x, v, s.t, M.central_mask(x0, L, frac), c.zeta0, L)
+                out[key] = metrics.expansion_velocity_error(
+                    x, v, s.t, metrics.central_mask(x0, L, frac), c.zeta0, L
+                )
         for tt, key in ((4.0, "adj_t4"), (5.0, "adj_t5")):
             if _near(s.t, tt, dt):
-                out[key] = M.spacing_adjacency(s.positions(), x0, L)
+                out[key] = metrics.spacing_adjacency(s.positions(), x0, L)
 
     sim.run(t_end=max(c.t_end, 5.0), every=1, callback=record, progress=progress)
     return out
@@ -70,7 +74,7 @@ def disk(overrides: dict | None = None, device: str | None = None, progress: Cal
     def record(s: Simulation) -> None:
         for tt in (0.26, 0.52, 1.04):
             if _near(s.t, tt, dt):
-                m = M.clumping(s.positions(), c.dp)
+                m = metrics.clumping(s.positions(), c.dp)
                 for k, val in m.items():
                     out[f"{k}_t{tt}"] = val
 
@@ -82,17 +86,17 @@ def disk(overrides: dict | None = None, device: str | None = None, progress: Cal
 CHECKS = {"expansion_1d": (expansion, EXPANSION_METRICS), "disk": (disk, DISK_METRICS)}
 
 
-def format_table(results: list[dict], metrics: list[tuple]) -> str:
+def format_table(results: list[dict], rows_spec: list[tuple]) -> str:
     """A plain-text table: one row per metric, one column per run."""
     head = ["metric"] + [f"eps={r['eps']:g}" for r in results] + ["reference"]
     rows = [head]
-    for key, desc, ref in metrics:
+    for key, desc, ref in rows_spec:
         vals = []
         for r in results:
             v = r.get(key)
             vals.append("-" if v is None else f"{v:.4g}")
         rows.append([desc, *vals, ref])
     widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
-    lines = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths)) for row in rows]
+    lines = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=False)) for row in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)

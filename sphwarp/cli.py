@@ -55,8 +55,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     def common(sp):
-        sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene key")
-        sp.add_argument("--device", type=_device, default=None, help="cpu or cuda:0 (default: cuda:0 if present)")
+        sp.add_argument(
+            "--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene key"
+        )
+        sp.add_argument(
+            "--device", type=_device, default=None, help="cpu or cuda:0 (default: cuda:0 if present)"
+        )
 
     r = sub.add_parser("run", help="run a scene, optionally writing HDF5")
     r.add_argument("scene", help="built-in scene name or a .toml file")
@@ -65,7 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--t-end", type=_positive_float, help="end time (default: the scene's t_end)")
     g.add_argument("--steps", type=_positive_int, help="number of steps instead of an end time")
     r.add_argument("--out", help="HDF5 output file (an .xdmf file is written beside it)")
-    r.add_argument("--every", type=_positive_int, default=None, help="write a frame every K steps (default 50)")
+    r.add_argument(
+        "--every", type=_positive_int, default=None, help="write a frame every K steps (default 50)"
+    )
     r.add_argument("--force", action="store_true", help="overwrite an existing output file")
 
     sub.add_parser("scenes", help="list the built-in scenes")
@@ -107,7 +113,7 @@ def cmd_scenes(_args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .io import HDF5Writer, OutputExists
+    from .io import HDF5Writer, OutputExistsError
     from .progress import Progress
     from .simulation import Simulation
 
@@ -129,7 +135,7 @@ def cmd_run(args) -> int:
     if args.out:
         try:
             writer = HDF5Writer(args.out, sim, force=args.force)
-        except OutputExists as e:
+        except OutputExistsError as e:
             raise UsageError(str(e)) from None
     bar = Progress(f"{config.scene} ({sim.n} particles, {sim.device})")
     print(
@@ -192,12 +198,17 @@ def cmd_bench(args) -> int:
     for n in sizes:
         r = bench_size(n, device)
         rows.append(r)
-        print(f"{r['n']:>9} {r['device']:>7} {r['ms_per_rhs']:>10.3f} {r['ms_per_step']:>10.3f} "
-              f"{r['ns_per_particle_step']:>17.1f}", flush=True)
+        print(
+            f"{r['n']:>9} {r['device']:>7} {r['ms_per_rhs']:>10.3f} {r['ms_per_step']:>10.3f} "
+            f"{r['ns_per_particle_step']:>17.1f}",
+            flush=True,
+        )
     if not args.no_startup:
         st = startup_times(device)
-        print(f"start-up to first step: cold kernel cache {st['cold_start_s']:.2f} s, "
-              f"warm cache {st['warm_start_s']:.2f} s")
+        print(
+            f"start-up to first step: cold kernel cache {st['cold_start_s']:.2f} s, "
+            f"warm cache {st['warm_start_s']:.2f} s"
+        )
         for r in rows:
             r.update(st)
     if args.json:

@@ -276,7 +276,9 @@ def resolve(scene: str, base: dict, overrides: dict, units: str | None = None) -
         params["g"] = [0.0] * dim
     if params["dt"] is None and params["cfl"] is None:
         raise ConfigError("no time step: set dt (fixed) or cfl")
-    return Config(scene=scene, builder=builder, dim=dim, params=params, units=units or base.get("units", Config.units))
+    return Config(
+        scene=scene, builder=builder, dim=dim, params=params, units=units or base.get("units", Config.units)
+    )
 
 
 def load_scene(scene: str, overrides: dict | None = None) -> Config:

@@ -24,7 +24,15 @@ def pressure_term(pr2_a: float, pr2_b: float):
 
 @wp.func
 def artificial_viscosity(
-    vr: float, r2: float, h: float, c_a: float, c_b: float, rho_a: float, rho_b: float, alpha: float, beta: float
+    vr: float,
+    r2: float,
+    h: float,
+    c_a: float,
+    c_b: float,
+    rho_a: float,
+    rho_b: float,
+    alpha: float,
+    beta: float,
 ):
     """Monaghan artificial viscosity Pi_ab (Monaghan 1992; the paper's refs [17, 18]).
 

@@ -52,7 +52,9 @@ def move(out: wp.array, x: wp.array, v: wp.array, dv, cv: float, f: wp.array, cf
     if dv is None:
         lincomb(out, x, v, cv, f, cf)
     else:
-        wp.launch(_move_xsph, dim=out.shape[0], inputs=[out, x, v, dv, float(cv), f, float(cf)], device=out.device)
+        wp.launch(
+            _move_xsph, dim=out.shape[0], inputs=[out, x, v, dv, float(cv), f, float(cf)], device=out.device
+        )
 
 
 class PaperPC:

@@ -25,7 +25,7 @@ from . import __version__
 FRAME_FIELDS = {"x": 2, "v": 2, "rho": 1, "p": 1}  # dataset -> number of non-frame axes
 
 
-class OutputExists(FileExistsError):
+class OutputExistsError(FileExistsError):
     pass
 
 
@@ -35,7 +35,7 @@ class HDF5Writer:
     def __init__(self, path: str | os.PathLike, sim, force: bool = False):
         self.path = Path(path)
         if self.path.exists() and not force:
-            raise OutputExists(f"output file {str(self.path)!r} exists: pass --force to overwrite it")
+            raise OutputExistsError(f"output file {str(self.path)!r} exists: pass --force to overwrite it")
         if not self.path.parent.exists():
             raise FileNotFoundError(f"output folder {str(self.path.parent)!r} does not exist")
         self.part = self.path.with_name(self.path.name + ".part")
@@ -62,9 +62,7 @@ class HDF5Writer:
         f.create_dataset("h", shape=(0,), maxshape=(None,), dtype="f8")
         for name, axes in FRAME_FIELDS.items():
             shape = (n, d) if axes == 2 else (n,)
-            f.create_dataset(
-                name, shape=(0, *shape), maxshape=(None, *shape), dtype="f4", chunks=(1, *shape)
-            )
+            f.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape), dtype="f4", chunks=(1, *shape))
         self.frames = 0
 
     def write(self, sim=None) -> None:
@@ -152,7 +150,8 @@ def write_xdmf(path: str | os.PathLike) -> Path:
             for name in ("rho", "p")
         ]
         attrs += [
-            f'<Attribute Name="v{axes[c]}" AttributeType="Scalar" Center="Node">{slab("v", k, c, d)}</Attribute>'
+            f'<Attribute Name="v{axes[c]}" AttributeType="Scalar" Center="Node">'
+            f"{slab('v', k, c, d)}</Attribute>"
             for c in range(d)
         ]
         grids.append(

@@ -16,6 +16,7 @@ import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
+
 # Most cells per axis by dimension: bounds bucket memory (2 int32 per cell) at about 8 MB.
 _MAX_CELLS_PER_AXIS = {1: 1 << 20, 2: 1024, 3: 128}
 
@@ -59,7 +60,7 @@ def _count_neighbors(
 ):
     a = wp.tid()
     xa = x[a]
-    n = int(0)
+    n = 0
     for b in wp.hash_grid_query(grid, xa, radius):
         d = xa - x[b]
         if b != a and wp.dot(d, d) < radius * radius:
@@ -94,7 +95,7 @@ def _nearest_distance(
 ):
     a = wp.tid()
     xa = x[a]
-    best = float(1.0e30)
+    best = 1.0e30
     for b in wp.hash_grid_query(grid, xa, radius):
         d = xa - x[b]
         r2 = wp.dot(d, d)
@@ -132,7 +133,7 @@ def neighbor_lists(points: np.ndarray, radius: float, device=None) -> list[np.nd
         device=device,
     )
     flat = out.numpy()
-    return [np.sort(flat[o : o + k]) for o, k in zip(offsets, c)]
+    return [np.sort(flat[o : o + k]) for o, k in zip(offsets, c, strict=False)]
 
 
 def nearest_distances(points: np.ndarray, radius: float, device=None) -> np.ndarray:

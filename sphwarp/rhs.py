@@ -13,8 +13,6 @@ from dataclasses import dataclass
 
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})
-
 from .eos import eos_funcs
 from .equations import (
     artificial_pressure_pair,
@@ -26,6 +24,8 @@ from .equations import (
     xsph_term,
 )
 from .kernels import cubic_dwdr, cubic_w_dwdr
+
+wp.set_module_options({"enable_backward": False})
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,11 @@ _RHS_CACHE: dict = {}
 
 
 def eos_kernel(kind: str):
-    """Kernel filling P/rho^2 and c_s per particle for the named EOS (2.2) or (4.1)."""
+    """Kernel filling P and the packed neighbour data aux = (m, rho, P/rho^2, c_s) per particle.
+
+    One pass evaluates the EOS (2.2) or (4.1) once per particle; packing what the pair loop
+    reads of a neighbour into one vec4 makes that one load instead of four.
+    """
     if kind in _EOS_CACHE:
         return _EOS_CACHE[kind]
     pressure, sound_speed = eos_funcs(kind)
@@ -53,19 +57,18 @@ def eos_kernel(kind: str):
     @wp.kernel(module="unique", enable_backward=False)
     def eos_pass(
         rho: wp.array(dtype=float),
+        m: wp.array(dtype=float),
         rho0: float,
         c0: float,
         gamma: float,
         p: wp.array(dtype=float),
-        pr2: wp.array(dtype=float),
-        cs: wp.array(dtype=float),
+        aux: wp.array(dtype=wp.vec4),
     ):
         i = wp.tid()
         r = rho[i]
         pi = pressure(r, rho0, c0, gamma)
         p[i] = pi
-        pr2[i] = pi / (r * r)
-        cs[i] = sound_speed(r, rho0, c0, gamma)
+        aux[i] = wp.vec4(m[i], r, pi / (r * r), sound_speed(r, rho0, c0, gamma))
 
     _EOS_CACHE[kind] = eos_pass
     return eos_pass
@@ -86,10 +89,7 @@ def fluid_rhs_kernel(f: Features):
         grid: wp.uint64,
         x: wp.array(dtype=wp.vec3),
         v: wp.array(dtype=wp.vec3),
-        rho: wp.array(dtype=float),
-        m: wp.array(dtype=float),
-        pr2: wp.array(dtype=float),
-        cs: wp.array(dtype=float),
+        aux: wp.array(dtype=wp.vec4),
         h: float,
         norm: float,
         inv_w_dp: float,
@@ -107,19 +107,21 @@ def fluid_rhs_kernel(f: Features):
         a = wp.hash_grid_point_id(grid, wp.tid())  # cell order: neighbours are close in memory
         xa = x[a]
         va = v[a]
-        rho_a = rho[a]
-        pr2_a = pr2[a]
-        c_a = cs[a]
+        aux_a = aux[a]
+        rho_a = aux_a[1]
+        pr2_a = aux_a[2]
+        c_a = aux_a[3]
         support2 = 4.0 * h * h
         acc = wp.vec3(0.0)
-        drho = float(0.0)
+        drho = 0.0
         xs = wp.vec3(0.0)
         for b in wp.hash_grid_query(grid, xa, 2.0 * h):
             r_ab = xa - x[b]
             r2 = wp.dot(r_ab, r_ab)
             if b != a and r2 < support2 and r2 > 0.0:
                 r = wp.sqrt(r2)
-                m_b = m[b]
+                aux_b = aux[b]  # (m, rho, P/rho^2, c_s)
+                m_b = aux_b[0]
                 v_ab = va - v[b]
                 if wp.static(f.artificial_pressure or f.xsph):
                     w, dwdr = cubic_w_dwdr(r, h, norm)
@@ -127,19 +129,21 @@ def fluid_rhs_kernel(f: Features):
                     dwdr = cubic_dwdr(r, h, norm)
                 grad_w = (dwdr / r) * r_ab
                 drho += continuity_term(m_b, v_ab, grad_w)
-                pr2_b = pr2[b]
+                pr2_b = aux_b[2]
                 coef = pressure_term(pr2_a, pr2_b)
                 if wp.static(f.artificial_pressure):
                     coef += artificial_pressure_pair(pr2_a, pr2_b, eps, pos_rule) * f_n(w, inv_w_dp, n)
                 if wp.static(f.viscosity):
                     vr = wp.dot(v_ab, r_ab)
                     if wp.static(f.visc_all_pairs):
-                        coef += artificial_viscosity(vr, r2, h, c_a, cs[b], rho_a, rho[b], alpha, beta)
+                        coef += artificial_viscosity(vr, r2, h, c_a, aux_b[3], rho_a, aux_b[1], alpha, beta)
                     else:
                         if vr < 0.0:
-                            coef += artificial_viscosity(vr, r2, h, c_a, cs[b], rho_a, rho[b], alpha, beta)
+                            coef += artificial_viscosity(
+                                vr, r2, h, c_a, aux_b[3], rho_a, aux_b[1], alpha, beta
+                            )
                 if wp.static(f.xsph):
-                    xs += xsph_term(m_b, rho_a, rho[b], v_ab, w)
+                    xs += xsph_term(m_b, rho_a, aux_b[1], v_ab, w)
                 acc -= (m_b * coef) * grad_w
         if wp.static(f.body_force):
             acc += g

@@ -8,17 +8,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import warp as wp
-
-wp.set_module_options({"enable_backward": False})
 
 from . import integrators
 from .config import Config, load_scene
 from .kernels import cubic_w_np, kernel_norm
 from .neighbors import NeighborGrid
 from .rhs import Features, eos_kernel, fluid_rhs_kernel, signal_kernel
+
+wp.set_module_options({"enable_backward": False})
 
 
 class SimulationError(RuntimeError):
@@ -58,7 +59,12 @@ class Buffers:
         self.x0, self.v0, self.rho0 = vec(), vec(), sca()
         self.F0, self.D0, self.W0 = vec(), sca(), vec()  # derivatives at the step's start
         self.F, self.D, self.W = vec(), sca(), vec()  # derivatives at the predicted state
-        self.p, self.pr2, self.cs = sca(), sca(), sca()  # EOS pass: P, P/rho^2, c_s
+        self.p = sca()  # EOS pass: P and the packed neighbour data (m, rho, P/rho^2, c_s)
+        self.aux = wp.zeros(n, dtype=wp.vec4, device=device)
+        self.m_tmp = sca()
+        # Slot k holds particle perm[k]: the arrays are kept sorted by grid cell for locality.
+        self.perm = wp.array(np.arange(n, dtype=np.int32), device=device)
+        self.perm_tmp = wp.zeros(n, dtype=int, device=device)
 
     def swap_derivatives(self) -> None:
         self.F0, self.F = self.F, self.F0
@@ -80,7 +86,7 @@ class Simulation:
     >>> x = sim.positions()   # (N, D) NumPy array
     """
 
-    def __init__(self, config: Config, device: str | None = None):
+    def __init__(self, config: Config, device: str | None = None, sort_every: int = 25, block_dim: int = 256):
         from sphwarp.scenes import build  # the builders live beside the scene files
 
         self.config = config
@@ -90,6 +96,8 @@ class Simulation:
         self.n = self.initial.n
         self.buf = Buffers(self.n, self.device)
         self.eps = float(config.eps)
+        self.sort_every = sort_every
+        self.block_dim = block_dim  # CUDA threads per block of the pair loop
         self.integrator = integrators.make_integrator(config.integrator, config.pc_evals)
         self._eos = eos_kernel(config.eos)
         self._signal = signal_kernel(config.eos)
@@ -97,13 +105,17 @@ class Simulation:
         self._g = wp.vec3(*(list(config.g) + [0.0] * (3 - self.dim)))
         x0 = self.initial.x
         pad = 4.0 * config.h
-        self.grid = NeighborGrid(self.dim, x0.min(axis=0) - pad, x0.max(axis=0) + pad, 2.0 * config.h, self.device)
+        self.grid = NeighborGrid(
+            self.dim, x0.min(axis=0) - pad, x0.max(axis=0) + pad, 2.0 * config.h, self.device
+        )
         self.reset()
 
     @classmethod
-    def from_scene(cls, scene: str, overrides: dict | None = None, device: str | None = None) -> Simulation:
+    def from_scene(
+        cls, scene: str, overrides: dict | None = None, device: str | None = None, **options
+    ) -> Simulation:
         """Build from a built-in scene name or a TOML path, with key overrides."""
-        return cls(load_scene(scene, overrides), device=device)
+        return cls(load_scene(scene, overrides), device=device, **options)
 
     # -- state -------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -114,30 +126,37 @@ class Simulation:
         b.v.assign(wp.array(_vec3(p.v), dtype=wp.vec3, device=self.device))
         b.rho.assign(p.rho.astype(np.float32))
         b.m.assign(p.m.astype(np.float32))
+        b.perm.assign(np.arange(self.n, dtype=np.int32))
         self.t = 0.0
         self.step_count = 0
         self.derivatives_valid = False
         self.dp = float(self.config.dp)
         self.h = float(self.config.h)
 
+    def _host(self, arr: wp.array) -> np.ndarray:
+        """A device array in the particles' original order (undoing the cell sort)."""
+        a = arr.numpy()
+        out = np.empty_like(a)
+        out[self.buf.perm.numpy()] = a
+        return out
+
     def positions(self) -> np.ndarray:
-        return self.buf.x.numpy()[:, : self.dim]
+        return self._host(self.buf.x)[:, : self.dim]
 
     def velocities(self) -> np.ndarray:
-        return self.buf.v.numpy()[:, : self.dim]
+        return self._host(self.buf.v)[:, : self.dim]
 
     def densities(self) -> np.ndarray:
-        return self.buf.rho.numpy()
+        return self._host(self.buf.rho)
 
     def masses(self) -> np.ndarray:
-        return self.buf.m.numpy()
+        return self._host(self.buf.m)
 
     def pressures(self) -> np.ndarray:
         """P from the current densities (the EOS pass is run afresh)."""
         b = self.buf
-        c = self.config
-        wp.launch(self._eos, self.n, inputs=[b.rho, c.rho0, c.c0, c.gamma, b.p, b.pr2, b.cs], device=self.device)
-        return b.p.numpy()
+        self._eos_pass(b.rho)
+        return self._host(b.p)
 
     def set_eps(self, eps: float) -> None:
         """Change the artificial-pressure epsilon from the next evaluation on."""
@@ -151,33 +170,62 @@ class Simulation:
         return features_for(self.config, self.eps)
 
     # -- right-hand side -----------------------------------------------------------------------
-    def _follow_expansion(self, rho: wp.array) -> None:
-        """SPEC section 7: one global h = h_over_dp x the current mean spacing (mean m/rho)^(1/D)."""
-        self._reduce.zero_()
-        wp.launch(_mean_volume, self.n, inputs=[self.buf.m, rho, self._reduce], device=self.device)
-        vol = float(self._reduce.numpy()[0]) / self.n
-        self.dp = vol ** (1.0 / self.dim)
+    def _follow_expansion(self, x: wp.array, rho: wp.array) -> None:
+        """SPEC section 7: one global h = h_over_dp x the current mean spacing, dp in W(dp) = that spacing.
+
+        The mean spacing is, in 1D, the mean gap between neighbours, (x_max - x_min) / (N - 1); in
+        2D/3D, (mean m/rho)^(1/D).  (In 1D the mean of m/rho would lag: the continuity equation
+        compresses the edge particles of an expanding chain, so h would drift to 1.3 spacings.)
+        """
+        self._reduce.assign(np.array([np.inf, -np.inf, 0.0], dtype=np.float32))
+        wp.launch(_extent_and_volume, self.n, inputs=[x, self.buf.m, rho, self._reduce], device=self.device)
+        lo, hi, vol = (float(r) for r in self._reduce.numpy())
+        self.dp = (hi - lo) / (self.n - 1) if self.dim == 1 else (vol / self.n) ** (1.0 / self.dim)
         self.h = self.config.h_over_dp * self.dp
 
     def evaluate(self, x, v, rho, F, D, W) -> None:
         """F = dv/dt, D = d rho/dt and W = XSPH correction at the state (x, v, rho)."""
+        if self.config.h_mode == "follow":
+            self._follow_expansion(x, rho)
+        self.grid.build(x, 2.0 * self.h)
+        self._eos_pass(rho)
+        self._interact(x, v, F, D, W)
+
+    def _eos_pass(self, rho: wp.array) -> None:
         c = self.config
         b = self.buf
-        if c.h_mode == "follow":
-            self._follow_expansion(rho)
+        wp.launch(self._eos, self.n, inputs=[rho, b.m, c.rho0, c.c0, c.gamma, b.p, b.aux], device=self.device)
+
+    def _interact(self, x, v, F, D, W) -> None:
+        """The pair loop alone (grid and EOS pass already done for this state)."""
+        c = self.config
         h = self.h
         norm = kernel_norm(self.dim, h)
         inv_w_dp = 1.0 / float(cubic_w_np(self.dp, h, self.dim))
-        self.grid.build(x, 2.0 * h)
-        wp.launch(self._eos, self.n, inputs=[rho, c.rho0, c.c0, c.gamma, b.p, b.pr2, b.cs], device=self.device)
         wp.launch(
             fluid_rhs_kernel(self.features),
             self.n,
             inputs=[
-                self.grid.id, x, v, rho, b.m, b.pr2, b.cs, h, norm, inv_w_dp, self.eps, c.n,
-                int(c.pos_rule), c.alpha, c.beta, c.xsph_eps, self._g, F, D, W,
+                self.grid.id,
+                x,
+                v,
+                self.buf.aux,
+                h,
+                norm,
+                inv_w_dp,
+                self.eps,
+                c.n,
+                int(c.pos_rule),
+                c.alpha,
+                c.beta,
+                c.xsph_eps,
+                self._g,
+                F,
+                D,
+                W,
             ],
             device=self.device,
+            block_dim=self.block_dim,
         )
 
     def xsph(self, W: wp.array):
@@ -192,15 +240,40 @@ class Simulation:
             return float(c.dt)
         self._reduce.zero_()
         wp.launch(
-            self._signal, self.n, inputs=[self.buf.v, self.buf.rho, c.rho0, c.c0, c.gamma, self._reduce],
+            self._signal,
+            self.n,
+            inputs=[self.buf.v, self.buf.rho, c.rho0, c.c0, c.gamma, self._reduce],
             device=self.device,
         )
         cmax, vmax, _ = self._reduce.numpy()
         return float(c.cfl) * self.h / (float(cmax) + float(vmax))
 
+    def sort_by_cell(self) -> None:
+        """Reorder the particle arrays into hash-grid cell order so neighbours sit close in memory.
+
+        Physics is unchanged up to summation order; :meth:`positions` etc. undo the order.
+        """
+        b = self.buf
+        self.grid.build(b.x, 2.0 * self.h)
+        gid = wp.uint64(self.grid.id)
+        pairs = [(b.x, b.x0), (b.v, b.v0), (b.rho, b.rho0), (b.m, b.m_tmp), (b.perm, b.perm_tmp)]
+        if self.derivatives_valid:
+            pairs += [(b.F0, b.F), (b.D0, b.D), (b.W0, b.W)]
+        for src, dst in pairs:
+            wp.launch(_gather, self.n, inputs=[gid, src, dst], device=self.device)
+        b.x, b.x0 = b.x0, b.x
+        b.v, b.v0 = b.v0, b.v
+        b.rho, b.rho0 = b.rho0, b.rho
+        b.m, b.m_tmp = b.m_tmp, b.m
+        b.perm, b.perm_tmp = b.perm_tmp, b.perm
+        if self.derivatives_valid:
+            b.swap_derivatives()
+
     def step(self, n: int = 1, dt: float | None = None) -> None:
         """Advance ``n`` steps (of ``dt``, default :meth:`stable_dt`)."""
         for _ in range(n):
+            if self.sort_every and self.step_count % self.sort_every == 0:
+                self.sort_by_cell()
             h = dt if dt is not None else self.stable_dt()
             self.integrator.step(self, h)
             self.t += h
@@ -265,6 +338,19 @@ class Simulation:
 
 
 @wp.kernel
-def _mean_volume(m: wp.array(dtype=float), rho: wp.array(dtype=float), out: wp.array(dtype=float)):
+def _gather(grid: wp.uint64, src: wp.array(dtype=Any), dst: wp.array(dtype=Any)):
     i = wp.tid()
-    wp.atomic_add(out, 0, m[i] / rho[i])
+    dst[i] = src[wp.hash_grid_point_id(grid, i)]
+
+
+@wp.kernel
+def _extent_and_volume(
+    x: wp.array(dtype=wp.vec3),
+    m: wp.array(dtype=float),
+    rho: wp.array(dtype=float),
+    out: wp.array(dtype=float),
+):
+    i = wp.tid()
+    wp.atomic_min(out, 0, x[i][0])
+    wp.atomic_max(out, 1, x[i][0])
+    wp.atomic_add(out, 2, m[i] / rho[i])

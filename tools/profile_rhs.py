@@ -1,0 +1,63 @@
+"""Break one right-hand-side evaluation into its parts (grid build, EOS pass, interaction kernel).
+
+    python tools/profile_rhs.py [--device cuda:0] [--n 1000000 4000000]
+
+Prints one JSON line per (N, sorted or not) with milliseconds per part.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import warp as wp
+
+from sphwarp import Simulation
+from sphwarp.bench import _timed, lattice_overrides
+
+
+def profile(n: int, device: str, sort_every: int, block_dim: int = 256) -> dict:
+    sim = Simulation.from_scene(
+        "disk", lattice_overrides(n), device=device, sort_every=sort_every, block_dim=block_dim
+    )
+    sim.step(2)
+    b = sim.buf
+
+    def build():
+        sim.grid.build(b.x, 2.0 * sim.h)
+
+    def eos():
+        sim._eos_pass(b.rho)
+
+    def interact():
+        sim._interact(b.x, b.v, b.F, b.D, b.W)
+
+    def rhs():
+        sim.evaluate(b.x, b.v, b.rho, b.F, b.D, b.W)
+
+    def step():
+        sim.step(1)
+
+    out = {"n": sim.n, "device": str(sim.device), "sort_every": sort_every, "block_dim": block_dim}
+    for name, fn in (("build", build), ("eos", eos), ("interact", interact), ("rhs", rhs), ("step", step)):
+        out[f"ms_{name}"] = round(1e3 * _timed(fn, sim.device), 4)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--device", default=None)
+    ap.add_argument("--n", type=int, nargs="+", default=[160_000])
+    ap.add_argument("--block-dims", type=int, nargs="*", default=[])
+    a = ap.parse_args()
+    wp.config.log_level = wp.LOG_WARNING
+    for n in a.n:
+        for sort_every in (0, 25):
+            print(json.dumps(profile(n, a.device, sort_every)), flush=True)
+        if a.block_dims:
+            for bd in a.block_dims:
+                print(json.dumps(profile(n, a.device, 25, bd)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
