@@ -60,7 +60,7 @@ def _count_neighbors(
 ):
     a = wp.tid()
     xa = x[a]
-    n = 0
+    n = int(0)
     for b in wp.hash_grid_query(grid, xa, radius):
         d = xa - x[b]
         if b != a and wp.dot(d, d) < radius * radius:
@@ -95,7 +95,7 @@ def _nearest_distance(
 ):
     a = wp.tid()
     xa = x[a]
-    best = 1.0e30
+    best = float(1.0e30)
     for b in wp.hash_grid_query(grid, xa, radius):
         d = xa - x[b]
         r2 = wp.dot(d, d)

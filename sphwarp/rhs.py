@@ -113,7 +113,7 @@ def fluid_rhs_kernel(f: Features):
         c_a = aux_a[3]
         support2 = 4.0 * h * h
         acc = wp.vec3(0.0)
-        drho = 0.0
+        drho = float(0.0)
         xs = wp.vec3(0.0)
         for b in wp.hash_grid_query(grid, xa, 2.0 * h):
             r_ab = xa - x[b]
