@@ -72,7 +72,9 @@ COMMON_KEYS: dict[str, Key] = {
         choices=("fixed", "follow"),
     ),
     "dt": _pos(None, "fixed time step", optional=True),
-    "cfl": _pos(None, "CFL number: dt = cfl * h / (c_max + v_max) every step", optional=True),
+    "cfl": _pos(
+        None, "CFL number: dt = cfl h / (c_max + v_max + 1.2 (alpha c_max + 2 beta v_max))", optional=True
+    ),
     "t_end": _pos(1.0, "end time of `sphwarp run`"),
     "seed": Key("int", 0, "random seed of the initial noise", lo=0),
     "noise": _nonneg(0.0, "initial random displacement, uniform in [-noise, noise] dp per axis"),

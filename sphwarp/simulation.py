@@ -158,6 +158,24 @@ class Simulation:
         self._eos_pass(b.rho)
         return self._host(b.p)
 
+    def set_state(self, x=None, v=None, rho=None, m=None) -> None:
+        """Overwrite positions, velocities, densities or masses ((N, D) / (N,) arrays, original order).
+
+        Derivatives are re-evaluated at the next step.
+        """
+        b = self.buf
+        perm = b.perm.numpy()
+        for name, value, arr in (("x", x, b.x), ("v", v, b.v), ("rho", rho, b.rho), ("m", m, b.m)):
+            if value is None:
+                continue
+            value = np.asarray(value, dtype=np.float64)
+            shape = (self.n, self.dim) if name in ("x", "v") else (self.n,)
+            if value.shape != shape or not np.all(np.isfinite(value)):
+                raise ValueError(f"{name} must be a finite array of shape {shape}, got {value.shape}")
+            host = _vec3(value) if name in ("x", "v") else value.astype(np.float32)
+            arr.assign(host[perm])
+        self.derivatives_valid = False
+
     def set_eps(self, eps: float) -> None:
         """Change the artificial-pressure epsilon from the next evaluation on."""
         if not (math.isfinite(eps) and eps >= 0.0):
@@ -174,8 +192,10 @@ class Simulation:
         """SPEC section 7: one global h = h_over_dp x the current mean spacing, dp in W(dp) = that spacing.
 
         The mean spacing is, in 1D, the mean gap between neighbours, (x_max - x_min) / (N - 1); in
-        2D/3D, (mean m/rho)^(1/D).  (In 1D the mean of m/rho would lag: the continuity equation
-        compresses the edge particles of an expanding chain, so h would drift to 1.3 spacings.)
+        2D/3D, (mean m/rho)^(1/D).  The 1D extent is unaffected by clumping (the mean of m/rho
+        rises where particles pair up, shrinking h).  Both lag the interior a little: the free
+        edges of the expanding chain trail the exact motion (by ~12% of the extent at t = 5), so
+        the interior runs at h ~ 1.3-1.4 of its own spacing late in the expansion.
         """
         self._reduce.assign(np.array([np.inf, -np.inf, 0.0], dtype=np.float32))
         wp.launch(_extent_and_volume, self.n, inputs=[x, self.buf.m, rho, self._reduce], device=self.device)
@@ -234,7 +254,12 @@ class Simulation:
 
     # -- stepping --------------------------------------------------------------------------------
     def stable_dt(self) -> float:
-        """The time step: the scene's fixed dt, or cfl * h / (c_max + v_max) (stated CFL rule)."""
+        """The time step: the scene's fixed dt, or the CFL rule
+
+            dt = cfl * h / (c_max + v_max + 1.2 (alpha c_max + 2 beta v_max))
+
+        (Monaghan 1992's viscous condition with |mu_ab| <= |v_ab| <= 2 v_max), every step.
+        """
         c = self.config
         if c.dt is not None:
             return float(c.dt)
@@ -245,8 +270,8 @@ class Simulation:
             inputs=[self.buf.v, self.buf.rho, c.rho0, c.c0, c.gamma, self._reduce],
             device=self.device,
         )
-        cmax, vmax, _ = self._reduce.numpy()
-        return float(c.cfl) * self.h / (float(cmax) + float(vmax))
+        cmax, vmax, _ = (float(r) for r in self._reduce.numpy())
+        return float(c.cfl) * self.h / (cmax + vmax + 1.2 * (c.alpha * cmax + 2.0 * c.beta * vmax))
 
     def sort_by_cell(self) -> None:
         """Reorder the particle arrays into hash-grid cell order so neighbours sit close in memory.
@@ -282,9 +307,9 @@ class Simulation:
     def check_finite(self) -> None:
         """Raise :class:`SimulationError` if any position, velocity or density is not finite."""
         for name, arr in (("x", self.buf.x), ("v", self.buf.v), ("rho", self.buf.rho)):
-            a = arr.numpy()
+            a = self._host(arr)
             if not np.all(np.isfinite(a)):
-                bad = int(np.argwhere(~np.isfinite(a))[0][0])
+                bad = int(np.argwhere(~np.isfinite(a))[0][0])  # original particle index
                 raise SimulationError(
                     f"non-finite {name} at particle {bad}, step {self.step_count}, t = {self.t:.6g} "
                     "(time step too large or a parameter out of range?)"

@@ -80,7 +80,10 @@ def test_run_toml_file_and_write(tmp_path, capsys):
     scene = tmp_path / "tiny.toml"
     scene.write_text("builder = 'disk'\nradius = 0.05\ndp = 0.01\ndt = 0.0026\neps = 0.2\n")
     out = tmp_path / "tiny.h5"
-    assert main(["run", str(scene), "--steps", "5", "--every", "2", "--out", str(out), "--set", "alpha=0.1"]) == 0
+    assert (
+        main(["run", str(scene), "--steps", "5", "--every", "2", "--out", str(out), "--set", "alpha=0.1"])
+        == 0
+    )
     d = read_run(out)
     assert list(d["step"]) == [0, 2, 4, 5]
     assert d["attrs"]["scene"] == "tiny" and d["attrs"]["config"]["alpha"] == 0.1
@@ -97,7 +100,10 @@ def test_scenes_lists_builtins(capsys):
 def test_console_script_no_traceback():
     env = dict(os.environ)
     r = subprocess.run(
-        [sys.executable, "-m", "sphwarp", "run", "disk", "--set", "eps=oops"], capture_output=True, text=True, env=env
+        [sys.executable, "-m", "sphwarp", "run", "disk", "--set", "eps=oops"],
+        capture_output=True,
+        text=True,
+        env=env,
     )
     assert r.returncode == 2
     assert "Traceback" not in r.stderr

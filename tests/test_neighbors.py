@@ -1,0 +1,161 @@
+"""Hash-grid neighbour search (sphwarp.neighbors) against brute force.
+
+The grid maps cells to buckets modulo its (capped) dimensions, so negative coordinates and
+domains larger than the cap alias distant points into shared buckets; the search must stay exact.
+Points are rounded to float32 first (the device's precision) and pairs whose distance lies within
+a relative 1e-5 of the radius are left undecided, so the comparison is exact but not flaky.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sphwarp.neighbors import _MAX_CELLS_PER_AXIS, grid_dims, nearest_distances, neighbor_lists
+
+BAND = 1e-5  # relative band around the radius where float32 rounding may decide either way
+
+
+def _f32(points) -> np.ndarray:
+    return np.asarray(points, dtype=np.float32).astype(np.float64)
+
+
+def _pair_distances(points: np.ndarray, rows: slice) -> np.ndarray:
+    d = points[rows, None, :] - points[None, :, :]
+    return np.sqrt((d * d).sum(axis=-1))
+
+
+def brute_force(points: np.ndarray, radius: float):
+    """For each point: (indices surely inside, indices possibly inside), excluding itself."""
+    sure, maybe = [], []
+    chunk = 256
+    for s in range(0, len(points), chunk):
+        dist = _pair_distances(points, slice(s, s + chunk))
+        for k, row in enumerate(dist):
+            a = s + k
+            row[a] = np.inf
+            sure.append(np.flatnonzero(row < radius * (1.0 - BAND)))
+            maybe.append(np.flatnonzero(row < radius * (1.0 + BAND)))
+    return sure, maybe
+
+
+def brute_nearest(points: np.ndarray) -> np.ndarray:
+    out = np.empty(len(points))
+    chunk = 256
+    for s in range(0, len(points), chunk):
+        dist = _pair_distances(points, slice(s, s + chunk))
+        for k in range(dist.shape[0]):
+            dist[k, s + k] = np.inf
+        out[s : s + chunk] = dist.min(axis=1)
+    return out
+
+
+def check_lists(points: np.ndarray, radius: float, device: str) -> int:
+    points = _f32(points)
+    got = neighbor_lists(points, radius, device=device)
+    sure, maybe = brute_force(points, radius)
+    assert len(got) == len(points)
+    pairs = 0
+    for a, (g, s, m) in enumerate(zip(got, sure, maybe, strict=True)):
+        assert np.all(np.diff(g) > 0), f"point {a}: list not sorted/unique"
+        assert a not in g, f"point {a} lists itself"
+        missing = np.setdiff1d(s, g)
+        extra = np.setdiff1d(g, m)
+        assert missing.size == 0, f"point {a} at {points[a]}: missed neighbours {missing[:5]}"
+        assert extra.size == 0, f"point {a} at {points[a]}: spurious neighbours {extra[:5]}"
+        pairs += len(s)
+    return pairs
+
+
+def check_nearest(points: np.ndarray, radius: float, device: str) -> None:
+    points = _f32(points)
+    got = nearest_distances(points, radius, device=device)
+    exact = brute_nearest(points)
+    inside = exact < radius * (1.0 - BAND)
+    outside = exact >= radius * (1.0 + BAND)
+    assert inside.any() and outside.any()
+    np.testing.assert_allclose(got[inside], exact[inside], rtol=1e-5, atol=1e-7 * radius)
+    assert np.all(np.isinf(got[outside]))
+
+
+def clusters(rng, dim: int, centres: np.ndarray, per: int, spread: float) -> np.ndarray:
+    return np.concatenate([c + rng.uniform(-spread, spread, size=(per, dim)) for c in centres])
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_random_points_negative_coordinates(dim, device):
+    rng = np.random.default_rng(10 + dim)
+    n = {1: 600, 2: 1500, 3: 2500}[dim]
+    points = rng.uniform(-3.0, 2.0, size=(n, dim))  # mostly negative coordinates
+    radius = {1: 0.02, 2: 0.15, 3: 0.4}[dim]
+    assert check_lists(points, radius, device) > n  # the test has neighbours to find
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_large_domain_aliasing(dim, device):
+    """Points over [-1000, 1000]: the grid is capped, so buckets wrap and alias distant points."""
+    rng = np.random.default_rng(20 + dim)
+    radius = 1e-3 if dim == 1 else 1.0  # 1D: 2e6 cells needed, more than the 1D cap
+    lo, hi = -1000.0, 1000.0
+    dims = grid_dims(dim, [lo] * dim, [hi] * dim, radius)
+    assert dims[0] == _MAX_CELLS_PER_AXIS[dim], "the test must exercise the capped grid"
+    period = dims[0] * radius  # shifting by this lands in the same bucket
+    centres = rng.uniform(-900.0, 900.0 - period if period < 1800 else 900.0, size=(12, dim))
+    if period < 1800:
+        centres = np.concatenate([centres, centres + period])  # exactly aliased partner clusters
+    spread = 3.0 * radius
+    points = np.concatenate(
+        [
+            rng.uniform(lo, hi, size=(1500, dim)),
+            clusters(rng, dim, centres, 40, spread),
+            [[lo] * dim, [hi] * dim],  # pin the extent so the cap applies as computed above
+        ]
+    )
+    assert check_lists(points, radius, device) > 100
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_clustered_points(dim, device):
+    """Dense clumps (many points per cell, duplicates) next to sparse background points."""
+    rng = np.random.default_rng(30 + dim)
+    radius = 0.1
+    centres = rng.uniform(-2.0, 2.0, size=(8, dim))
+    points = np.concatenate(
+        [
+            clusters(rng, dim, centres, 150, 0.3 * radius),
+            rng.uniform(-2.0, 2.0, size=(300, dim)),
+            np.repeat(centres[:2], 3, axis=0),  # exact duplicates (distance 0 counts as a neighbour)
+        ]
+    )
+    assert check_lists(points, radius, device) > 1000
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_nearest_distances(dim, device):
+    rng = np.random.default_rng(40 + dim)
+    radius = {1: 0.01, 2: 0.1, 3: 0.3}[dim]
+    points = np.concatenate(
+        [
+            rng.uniform(-2.0, 1.0, size=(800, dim)),
+            clusters(rng, dim, rng.uniform(-2.0, 1.0, size=(5, dim)), 30, radius),
+        ]
+    )
+    check_nearest(points, radius, device)
+
+
+def test_nearest_distances_large_domain(device):
+    rng = np.random.default_rng(50)
+    points = np.concatenate([rng.uniform(-1000.0, 1000.0, size=(3000, 2)), [[5.0, 5.0], [5.5, 5.0]]])
+    points = np.concatenate([points, points[:200] + 1024.0])  # aliased copies (2D cap 1024 cells)
+    check_nearest(points, 1.0, device)
+
+
+def test_lattice_neighbour_counts(device):
+    """A 2D square lattice with radius 2h = 2.6 dp: interior points have exactly 20 neighbours."""
+    dp = 0.004
+    c = (np.arange(30) - 14.5) * dp
+    points = np.stack(np.meshgrid(c, c, indexing="ij"), axis=-1).reshape(-1, 2)
+    got = neighbor_lists(points, 2.6 * dp, device=device)
+    interior = np.all(np.abs(points) < 10 * dp, axis=1)
+    # lattice vectors with 0 < |r| < 2.6: (1,0)x4, (1,1)x4, (2,0)x4, (2,1)x8 -> 20
+    assert {len(g) for g, i in zip(got, interior, strict=True) if i} == {20}
