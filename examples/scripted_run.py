@@ -1,6 +1,6 @@
 """Scripted runs from Python: two simulations side by side, a callback, and HDF5 output.
 
-    python examples/scripted_run.py
+python examples/scripted_run.py
 """
 
 from __future__ import annotations
@@ -19,13 +19,20 @@ sims = {eps: Simulation.from_scene("disk", {"eps": eps}) for eps in (0.0, 0.2)}
 
 def report(sim: Simulation) -> None:
     m = clumping(sim.positions(), sim.config.dp)
-    print(f"eps={sim.eps:g}  step {sim.step_count:4d}  t={sim.t:.3f}  f05={m['f05']:.3f}  dmin={m['dmin']:.2f}")
+    print(
+        f"eps={sim.eps:g}  step {sim.step_count:4d}  t={sim.t:.3f}  f05={m['f05']:.3f}  dmin={m['dmin']:.2f}"
+    )
 
 
 for eps, sim in sims.items():
     with HDF5Writer(f"disk_eps{eps:g}.h5", sim, force=True) as writer:
-        # a frame every 50 steps into the file, and a printed line every 250
-        sim.run(steps=1000, every=50, callback=lambda s, w=writer: (w.write(s), s.step_count % 250 or report(s)))
+
+        def frame(s: Simulation, w: HDF5Writer = writer) -> None:
+            w.write(s)  # a frame every 50 steps into the file
+            if s.step_count % 250 == 0:
+                report(s)  # and a printed line every 250
+
+        sim.run(steps=1000, every=50, callback=frame)
 
 x = sims[0.2].positions()  # (N, 2) NumPy array in the original particle order
 print("final positions:", x.shape, "density range:", sims[0.2].densities().min(), sims[0.2].densities().max())
