@@ -77,3 +77,14 @@ def cubic_dwdr_np(r, h: float, dim: int):
     q = np.asarray(r, dtype=np.float64) / h
     d = np.where(q < 1.0, -3.0 * q + 2.25 * q**2, np.where(q < 2.0, -0.75 * (2.0 - q) ** 2, 0.0))
     return kernel_norm(dim, h) / h * d
+
+
+def cubic_d2wdr2_np(r, h: float, dim: int):
+    """NumPy second radial derivative d^2W/dr^2 of the cubic spline (continuous, kinks at q = 1, 2).
+
+    w''(q) = -3 + 9/2 q on 0 <= q < 1 and 3/2 (2 - q) on 1 <= q < 2; used by the dispersion analysis
+    (SPEC section 5, (3.13)-(3.14)).
+    """
+    q = np.asarray(r, dtype=np.float64) / h
+    d = np.where(q < 1.0, -3.0 + 4.5 * q, np.where(q < 2.0, 1.5 * (2.0 - q), 0.0))
+    return kernel_norm(dim, h) / h**2 * d

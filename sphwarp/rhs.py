@@ -87,6 +87,7 @@ def fluid_rhs_kernel(f: Features):
     @wp.kernel(module="unique", enable_backward=False)
     def fluid_rhs(
         grid: wp.uint64,
+        offset: int,
         x: wp.array(dtype=wp.vec3),
         v: wp.array(dtype=wp.vec3),
         aux: wp.array(dtype=wp.vec4),
@@ -104,7 +105,8 @@ def fluid_rhs_kernel(f: Features):
         drhodt: wp.array(dtype=float),
         dxsph: wp.array(dtype=wp.vec3),
     ):
-        a = wp.hash_grid_point_id(grid, wp.tid())  # cell order: neighbours are close in memory
+        # cell order: neighbours are close in memory; offset: this launch's share of the particles
+        a = wp.hash_grid_point_id(grid, offset + wp.tid())
         xa = x[a]
         va = v[a]
         aux_a = aux[a]

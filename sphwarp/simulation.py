@@ -7,7 +7,9 @@ one process (kernels are compiled once per feature set and shared).
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -86,7 +88,14 @@ class Simulation:
     >>> x = sim.positions()   # (N, D) NumPy array
     """
 
-    def __init__(self, config: Config, device: str | None = None, sort_every: int = 25, block_dim: int = 256):
+    def __init__(
+        self,
+        config: Config,
+        device: str | None = None,
+        sort_every: int = 25,
+        block_dim: int = 256,
+        threads: int | None = None,
+    ):
         from sphwarp.scenes import build  # the builders live beside the scene files
 
         self.config = config
@@ -98,6 +107,13 @@ class Simulation:
         self.eps = float(config.eps)
         self.sort_every = sort_every
         self.block_dim = block_dim  # CUDA threads per block of the pair loop
+        # CPU threads for the pair loop: by default all cores (up to 8) for sets large enough to pay
+        if threads is None:
+            threads = min(os.cpu_count() or 1, 8) if self.initial.n >= 8192 else 1
+        self.threads = threads if self.device.is_cpu else 1
+        self._pool = None
+        if self.threads > 1:
+            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="sphwarp")
         self.integrator = integrators.make_integrator(config.integrator, config.pc_evals)
         self._eos = eos_kernel(config.eos)
         self._signal = signal_kernel(config.eos)
@@ -109,6 +125,11 @@ class Simulation:
             self.dim, x0.min(axis=0) - pad, x0.max(axis=0) + pad, 2.0 * config.h, self.device
         )
         self.reset()
+
+    def __del__(self):
+        pool = getattr(self, "_pool", None)
+        if pool is not None:
+            pool.shutdown(wait=False)
 
     @classmethod
     def from_scene(
@@ -217,36 +238,35 @@ class Simulation:
         wp.launch(self._eos, self.n, inputs=[rho, b.m, c.rho0, c.c0, c.gamma, b.p, b.aux], device=self.device)
 
     def _interact(self, x, v, F, D, W) -> None:
-        """The pair loop alone (grid and EOS pass already done for this state)."""
+        """The pair loop alone (grid and EOS pass already done for this state).
+
+        On the CPU, Warp runs a launch on one thread and releases the GIL, so large sets are split
+        into ``threads`` launches over disjoint particle ranges run concurrently (same results:
+        every particle's sum is computed by one thread in the same order).
+        """
         c = self.config
         h = self.h
         norm = kernel_norm(self.dim, h)
         inv_w_dp = 1.0 / float(cubic_w_np(self.dp, h, self.dim))
-        wp.launch(
-            fluid_rhs_kernel(self.features),
-            self.n,
-            inputs=[
-                self.grid.id,
-                x,
-                v,
-                self.buf.aux,
-                h,
-                norm,
-                inv_w_dp,
-                self.eps,
-                c.n,
-                int(c.pos_rule),
-                c.alpha,
-                c.beta,
-                c.xsph_eps,
-                self._g,
-                F,
-                D,
-                W,
-            ],
-            device=self.device,
-            block_dim=self.block_dim,
-        )
+        kernel = fluid_rhs_kernel(self.features)
+        args = [x, v, self.buf.aux, h, norm, inv_w_dp, self.eps, c.n, int(c.pos_rule), c.alpha, c.beta]
+        args += [c.xsph_eps, self._g, F, D, W]
+
+        def launch(lo: int, hi: int) -> None:
+            wp.launch(
+                kernel,
+                hi - lo,
+                inputs=[self.grid.id, lo, *args],
+                device=self.device,
+                block_dim=self.block_dim,
+            )
+
+        if self._pool is None:
+            launch(0, self.n)
+            return
+        bounds = np.linspace(0, self.n, self.threads + 1).astype(int)
+        for f in [self._pool.submit(launch, lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]:
+            f.result()
 
     def xsph(self, W: wp.array):
         """The XSPH correction array for a drift, or None when the scene does not use XSPH."""

@@ -180,3 +180,15 @@ def test_set_state_after_sorting_round_trips(make_sim):
     np.testing.assert_array_equal(sim.densities(), rho.astype(np.float32))
     with pytest.raises(ValueError):
         sim.set_state(v=np.zeros((sim.n, 3)))
+
+
+def test_threaded_pair_loop_is_identical(device):
+    """Splitting the CPU pair loop over threads changes nothing, bit for bit."""
+    from sphwarp import Simulation
+
+    runs = [Simulation.from_scene("disk", {"noise": 0.3}, device=device, threads=t) for t in (1, 2, 3)]
+    for sim in runs:
+        sim.run(steps=20)
+    for sim in runs[1:]:
+        np.testing.assert_array_equal(sim.positions(), runs[0].positions())
+        np.testing.assert_array_equal(sim.densities(), runs[0].densities())
