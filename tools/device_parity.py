@@ -40,6 +40,7 @@ def run(a) -> None:
 
 
 def compare(a) -> None:
+    wp.config.log_level = wp.LOG_WARNING
     p, q = np.load(a.a), np.load(a.b)
     dp = float(p["dp"])
     out = {
