@@ -86,6 +86,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--device", type=_device, default=None)
     b.add_argument("--json", action="store_true", help="print a JSON list as the last line")
     b.add_argument("--no-startup", action="store_true", help="skip the cold/warm start-up probe")
+
+    from .analysis import dispersion_cli
+
+    dispersion_cli.add_parser(sub)
     return p
 
 
@@ -216,7 +220,19 @@ def cmd_bench(args) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "scenes": cmd_scenes, "check": cmd_check, "bench": cmd_bench}
+def cmd_dispersion(args) -> int:
+    from .analysis import dispersion_cli
+
+    return dispersion_cli.run(args)
+
+
+COMMANDS = {
+    "run": cmd_run,
+    "scenes": cmd_scenes,
+    "check": cmd_check,
+    "bench": cmd_bench,
+    "dispersion": cmd_dispersion,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

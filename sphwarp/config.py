@@ -101,8 +101,17 @@ BUILDER_KEYS: dict[str, dict[str, Key]] = {
         "rho_init": _pos(0.98, "initial density"),
         "radius": _pos(0.1, "ball radius R"),
     },
+    "lattice": {
+        "rho_init": _pos(0.95, "initial density"),
+        "nx": Key("int", 25, "particles along x", lo=1),
+        "ny": Key("int", 25, "particles along y", lo=1),
+    },
+    "lattice_1d": {
+        "rho_init": _pos(0.95, "initial density"),
+        "nx": Key("int", 41, "particles along the chain", lo=1),
+    },
 }
-BUILDER_DIM = {"expansion_1d": 1, "disk": 2, "sphere": 3}
+BUILDER_DIM = {"expansion_1d": 1, "disk": 2, "sphere": 3, "lattice": 2, "lattice_1d": 1}
 
 
 @dataclass(frozen=True)

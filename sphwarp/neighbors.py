@@ -1,9 +1,9 @@
-"""Neighbour search on ``wp.HashGrid`` (cell width 2h, the kernel support).
+"""Neighbour search on ``wp.HashGrid``, and Verlet neighbour lists built from it.
 
 Warp's hash grid maps a cell coordinate to a bucket modulo the grid dimensions, so points
 outside the sized domain (or at negative coordinates) alias into buckets shared with distant
-points; every query therefore filters candidates by distance (the SPH loops do ``r2 < 4 h^2``),
-which makes the search exact anywhere in space.  The dimensions are sized from the domain and
+points; every query therefore filters candidates by distance, which makes the search exact
+anywhere in space.  The dimensions are sized from the domain and
 2h, capped so the bucket arrays stay small; unused axes get one cell.
 """
 
@@ -52,38 +52,107 @@ class NeighborGrid:
 
 
 @wp.kernel
-def _count_neighbors(
+def _build_list(
     grid: wp.uint64,
     x: wp.array(dtype=wp.vec3),
     radius: float,
+    capacity: int,
+    col_major: int,
     counts: wp.array(dtype=int),
+    nbrs: wp.array(dtype=int),
+    most: wp.array(dtype=int),
 ):
     a = wp.tid()
+    n = x.shape[0]
     xa = x[a]
-    n = int(0)
+    c = int(0)
     for b in wp.hash_grid_query(grid, xa, radius):
         d = xa - x[b]
         if b != a and wp.dot(d, d) < radius * radius:
-            n += 1
-    counts[a] = n
+            if c < capacity:
+                k = a * capacity + c
+                if col_major != 0:
+                    k = c * n + a
+                nbrs[k] = b
+            c += 1
+    counts[a] = wp.min(c, capacity)
+    wp.atomic_max(most, 0, c)
 
 
 @wp.kernel
-def _list_neighbors(
-    grid: wp.uint64,
-    x: wp.array(dtype=wp.vec3),
-    radius: float,
-    offsets: wp.array(dtype=int),
-    out: wp.array(dtype=int),
-):
-    a = wp.tid()
-    xa = x[a]
-    k = offsets[a]
-    for b in wp.hash_grid_query(grid, xa, radius):
-        d = xa - x[b]
-        if b != a and wp.dot(d, d) < radius * radius:
-            out[k] = b
-            k += 1
+def _max_displacement(x: wp.array(dtype=wp.vec3), x_ref: wp.array(dtype=wp.vec3), out: wp.array(dtype=float)):
+    i = wp.tid()
+    wp.atomic_max(out, 0, wp.length(x[i] - x_ref[i]))
+
+
+@wp.func
+def list_index(a: int, j: int, n: int, capacity: int, col_major: int):
+    """Slot of the j-th neighbour of particle a (column-major on GPUs for coalesced loads)."""
+    if col_major != 0:
+        return j * n + a
+    return a * capacity + j
+
+
+class NeighborList:
+    """Verlet neighbour list built from hash-grid queries (cell width = the list radius).
+
+    The list holds every pair closer than ``radius`` = support x (1 + skin) when built; it stays
+    exact while support + 2 x (largest displacement since the build) <= radius, which
+    :meth:`ensure` checks with one device reduction per evaluation, rebuilding when needed.  So
+    the grid is rebuilt every few steps, not every evaluation, and the pair loop visits about
+    (1 + skin)^D times the true neighbours instead of the 3^D cells of a hash-grid query.
+    The capacity per particle grows on demand (clumped particles have more neighbours).
+    """
+
+    def __init__(self, dim: int, lo, hi, support: float, n: int, device=None, skin: float = 0.15):
+        self.device = wp.get_device(device)
+        self.skin = skin
+        self.n = n
+        self.grid = NeighborGrid(dim, lo, hi, support * (1.0 + skin), device=self.device)
+        self.col_major = 0 if self.device.is_cpu else 1
+        self.capacity = 0
+        self.counts = wp.zeros(n, dtype=int, device=self.device)
+        self.nbrs = wp.zeros(1, dtype=int, device=self.device)
+        self.x_ref = wp.zeros(n, dtype=wp.vec3, device=self.device)
+        self._most = wp.zeros(1, dtype=int, device=self.device)
+        self._disp = wp.zeros(1, dtype=float, device=self.device)
+        self.radius = 0.0
+        self.valid = False
+        self.builds = 0
+
+    def invalidate(self) -> None:
+        self.valid = False
+
+    def build(self, x: wp.array, radius: float) -> None:
+        """All pairs closer than ``radius`` at positions ``x``."""
+        self.grid.build(x, radius)
+        while True:
+            self._most.zero_()
+            wp.launch(
+                _build_list,
+                self.n,
+                inputs=[self.grid.id, x, radius, self.capacity, self.col_major, self.counts, self.nbrs]
+                + [self._most],
+                device=self.device,
+            )
+            most = int(self._most.numpy()[0])
+            if most <= self.capacity:
+                break
+            self.capacity = int(math.ceil(1.25 * most)) + 1
+            self.nbrs = wp.zeros(self.n * self.capacity, dtype=int, device=self.device)
+        wp.copy(self.x_ref, x)
+        self.radius = float(radius)
+        self.valid = True
+        self.builds += 1
+
+    def ensure(self, x: wp.array, support: float) -> None:
+        """Make the list cover every pair closer than ``support`` at positions ``x``."""
+        if self.valid and support <= self.radius:
+            self._disp.zero_()
+            wp.launch(_max_displacement, self.n, inputs=[x, self.x_ref, self._disp], device=self.device)
+            if support + 2.0 * float(self._disp.numpy()[0]) <= self.radius:
+                return
+        self.build(x, support * (1.0 + self.skin))
 
 
 @wp.kernel
@@ -113,27 +182,15 @@ def _as_vec3(points: np.ndarray, device) -> wp.array:
 def neighbor_lists(points: np.ndarray, radius: float, device=None) -> list[np.ndarray]:
     """Sorted neighbour indices within ``radius`` (excluding self) of each point, via the hash grid.
 
-    ``points`` is (N, D) with D in 1..3.  Used by tests and analysis; the solver loops fuse the
-    query into the physics kernels instead.
+    ``points`` is (N, D) with D in 1..3; used by tests and analysis.
     """
     points = np.asarray(points, dtype=np.float64)
-    dim = points.shape[1]
-    x = _as_vec3(points, device)
-    ng = NeighborGrid(dim, points.min(axis=0), points.max(axis=0), radius, device=device)
-    ng.build(x)
-    counts = wp.zeros(len(points), dtype=int, device=device)
-    wp.launch(_count_neighbors, dim=len(points), inputs=[ng.id, x, radius, counts], device=device)
-    c = counts.numpy()
-    offsets = np.concatenate([[0], np.cumsum(c)[:-1]]).astype(np.int32)
-    out = wp.zeros(max(int(c.sum()), 1), dtype=int, device=device)
-    wp.launch(
-        _list_neighbors,
-        dim=len(points),
-        inputs=[ng.id, x, radius, wp.array(offsets, dtype=int, device=device), out],
-        device=device,
-    )
-    flat = out.numpy()
-    return [np.sort(flat[o : o + k]) for o, k in zip(offsets, c, strict=False)]
+    nl = NeighborList(points.shape[1], points.min(axis=0), points.max(axis=0), radius, len(points), device)
+    nl.col_major = 0
+    nl.build(_as_vec3(points, device), radius)
+    counts = nl.counts.numpy()
+    flat = nl.nbrs.numpy()
+    return [np.sort(flat[a * nl.capacity : a * nl.capacity + c]) for a, c in enumerate(counts)]
 
 
 def nearest_distances(points: np.ndarray, radius: float, device=None) -> np.ndarray:

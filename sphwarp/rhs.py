@@ -1,6 +1,7 @@
 """Right-hand side of the fluid equations, assembled from :mod:`sphwarp.equations`.
 
-One kernel factory builds a fused per-particle gather loop (momentum (2.1) with (2.4),
+One kernel factory builds a fused per-particle gather loop over the Verlet neighbour list
+(:class:`sphwarp.neighbors.NeighborList`) (momentum (2.1) with (2.4),
 continuity (3.2), XSPH (4.14)) specialised at compile time by ``wp.static`` on the features a
 scene enables, so a disabled term costs nothing.  Positions are ``vec3`` in every dimension
 (unused components stay 0), which keeps a single source for 1D, 2D and 3D; the dimension only
@@ -24,6 +25,7 @@ from .equations import (
     xsph_term,
 )
 from .kernels import cubic_dwdr, cubic_w_dwdr
+from .neighbors import list_index
 
 wp.set_module_options({"enable_backward": False})
 
@@ -86,7 +88,10 @@ def fluid_rhs_kernel(f: Features):
 
     @wp.kernel(module="unique", enable_backward=False)
     def fluid_rhs(
-        grid: wp.uint64,
+        counts: wp.array(dtype=int),
+        nbrs: wp.array(dtype=int),
+        capacity: int,
+        col_major: int,
         offset: int,
         x: wp.array(dtype=wp.vec3),
         v: wp.array(dtype=wp.vec3),
@@ -105,8 +110,8 @@ def fluid_rhs_kernel(f: Features):
         drhodt: wp.array(dtype=float),
         dxsph: wp.array(dtype=wp.vec3),
     ):
-        # cell order: neighbours are close in memory; offset: this launch's share of the particles
-        a = wp.hash_grid_point_id(grid, offset + wp.tid())
+        a = offset + wp.tid()  # offset: this launch's share of the particles (CPU threads)
+        n_all = x.shape[0]
         xa = x[a]
         va = v[a]
         aux_a = aux[a]
@@ -117,10 +122,11 @@ def fluid_rhs_kernel(f: Features):
         acc = wp.vec3(0.0)
         drho = float(0.0)
         xs = wp.vec3(0.0)
-        for b in wp.hash_grid_query(grid, xa, 2.0 * h):
+        for j in range(counts[a]):
+            b = nbrs[list_index(a, j, n_all, capacity, col_major)]
             r_ab = xa - x[b]
             r2 = wp.dot(r_ab, r_ab)
-            if b != a and r2 < support2 and r2 > 0.0:
+            if r2 < support2 and r2 > 0.0:
                 r = wp.sqrt(r2)
                 aux_b = aux[b]  # (m, rho, P/rho^2, c_s)
                 m_b = aux_b[0]

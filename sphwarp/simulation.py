@@ -18,7 +18,7 @@ import warp as wp
 from . import integrators
 from .config import Config, load_scene
 from .kernels import cubic_w_np, kernel_norm
-from .neighbors import NeighborGrid
+from .neighbors import NeighborList
 from .rhs import Features, eos_kernel, fluid_rhs_kernel, signal_kernel
 
 wp.set_module_options({"enable_backward": False})
@@ -121,8 +121,8 @@ class Simulation:
         self._g = wp.vec3(*(list(config.g) + [0.0] * (3 - self.dim)))
         x0 = self.initial.x
         pad = 4.0 * config.h
-        self.grid = NeighborGrid(
-            self.dim, x0.min(axis=0) - pad, x0.max(axis=0) + pad, 2.0 * config.h, self.device
+        self.nlist = NeighborList(
+            self.dim, x0.min(axis=0) - pad, x0.max(axis=0) + pad, 2.0 * config.h, self.n, self.device
         )
         self.reset()
 
@@ -148,6 +148,7 @@ class Simulation:
         b.rho.assign(p.rho.astype(np.float32))
         b.m.assign(p.m.astype(np.float32))
         b.perm.assign(np.arange(self.n, dtype=np.int32))
+        self.nlist.invalidate()
         self.t = 0.0
         self.step_count = 0
         self.derivatives_valid = False
@@ -196,6 +197,7 @@ class Simulation:
             host = _vec3(value) if name in ("x", "v") else value.astype(np.float32)
             arr.assign(host[perm])
         self.derivatives_valid = False
+        self.nlist.invalidate()
 
     def set_eps(self, eps: float) -> None:
         """Change the artificial-pressure epsilon from the next evaluation on."""
@@ -228,7 +230,7 @@ class Simulation:
         """F = dv/dt, D = d rho/dt and W = XSPH correction at the state (x, v, rho)."""
         if self.config.h_mode == "follow":
             self._follow_expansion(x, rho)
-        self.grid.build(x, 2.0 * self.h)
+        self.nlist.ensure(x, 2.0 * self.h)
         self._eos_pass(rho)
         self._interact(x, v, F, D, W)
 
@@ -249,6 +251,7 @@ class Simulation:
         norm = kernel_norm(self.dim, h)
         inv_w_dp = 1.0 / float(cubic_w_np(self.dp, h, self.dim))
         kernel = fluid_rhs_kernel(self.features)
+        nl = self.nlist
         args = [x, v, self.buf.aux, h, norm, inv_w_dp, self.eps, c.n, int(c.pos_rule), c.alpha, c.beta]
         args += [c.xsph_eps, self._g, F, D, W]
 
@@ -256,7 +259,7 @@ class Simulation:
             wp.launch(
                 kernel,
                 hi - lo,
-                inputs=[self.grid.id, lo, *args],
+                inputs=[nl.counts, nl.nbrs, nl.capacity, nl.col_major, lo, *args],
                 device=self.device,
                 block_dim=self.block_dim,
             )
@@ -299,8 +302,9 @@ class Simulation:
         Physics is unchanged up to summation order; :meth:`positions` etc. undo the order.
         """
         b = self.buf
-        self.grid.build(b.x, 2.0 * self.h)
-        gid = wp.uint64(self.grid.id)
+        grid = self.nlist.grid
+        grid.build(b.x, 2.0 * self.h)
+        gid = wp.uint64(grid.id)
         pairs = [(b.x, b.x0), (b.v, b.v0), (b.rho, b.rho0), (b.m, b.m_tmp), (b.perm, b.perm_tmp)]
         if self.derivatives_valid:
             pairs += [(b.F0, b.F), (b.D0, b.D), (b.W0, b.W)]
@@ -313,6 +317,7 @@ class Simulation:
         b.perm, b.perm_tmp = b.perm_tmp, b.perm
         if self.derivatives_valid:
             b.swap_derivatives()
+        self.nlist.invalidate()  # its indices refer to the old order
 
     def step(self, n: int = 1, dt: float | None = None) -> None:
         """Advance ``n`` steps (of ``dt``, default :meth:`stable_dt`)."""

@@ -159,3 +159,53 @@ def test_lattice_neighbour_counts(device):
     interior = np.all(np.abs(points) < 10 * dp, axis=1)
     # lattice vectors with 0 < |r| < 2.6: (1,0)x4, (1,1)x4, (2,0)x4, (2,1)x8 -> 20
     assert {len(g) for g, i in zip(got, interior, strict=True) if i} == {20}
+
+
+def _list_pairs(nl):
+    counts = nl.counts.numpy()
+    flat = nl.nbrs.numpy()
+    pairs = set()
+    for a, c in enumerate(counts):
+        for j in range(c):
+            k = j * nl.n + a if nl.col_major else a * nl.capacity + j
+            pairs.add((a, int(flat[k])))
+    return pairs
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_verlet_list_stays_exact_as_points_move(dim, device):
+    """NeighborList.ensure keeps every pair closer than the support, rebuilding only when needed."""
+    from sphwarp.neighbors import NeighborList, _as_vec3
+
+    rng = np.random.default_rng(11 + dim)
+    n = 400
+    pts = rng.uniform(-3.0, 2.0, size=(n, dim))
+    support = 0.9 if dim > 1 else 0.05
+    nl = NeighborList(dim, pts.min(axis=0), pts.max(axis=0), support, n, device=device, skin=0.2)
+    for step, scale in enumerate([0.0, 0.01, 0.02, 0.3, 0.001]):
+        pts = pts + rng.uniform(-scale, scale, size=pts.shape) * support
+        nl.ensure(_as_vec3(pts, device), support)
+        d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
+        true = {(a, b) for a, b in zip(*np.nonzero(d < support * (1 - 1e-5)), strict=True) if a != b}
+        got = _list_pairs(nl)
+        assert true <= got, f"step {step}: {len(true - got)} pairs missing"
+        ref = nl.x_ref.numpy()[:, :dim]  # the list holds pairs closer than its radius at build time
+        assert all(np.linalg.norm(ref[a] - ref[b]) < nl.radius * (1 + 1e-5) for a, b in got)
+    assert 2 <= nl.builds <= 4  # rebuilt for the large move, not for the small ones
+
+
+def test_verlet_list_capacity_grows(device):
+    """A cluster denser than the first build's capacity enlarges the list instead of dropping pairs."""
+    from sphwarp.neighbors import NeighborList, _as_vec3
+
+    rng = np.random.default_rng(3)
+    sparse = rng.uniform(0, 10, size=(300, 2))
+    nl = NeighborList(2, [0, 0], [10, 10], 0.5, 300, device=device)
+    nl.ensure(_as_vec3(sparse, device), 0.5)
+    cap0 = nl.capacity
+    dense = sparse.copy()
+    dense[:200] = 5.0 + rng.uniform(-0.2, 0.2, size=(200, 2))
+    nl.ensure(_as_vec3(dense, device), 0.5)
+    assert nl.capacity > cap0
+    d = np.linalg.norm(dense[:, None] - dense[None], axis=-1)
+    assert nl.counts.numpy().tolist() == [int(np.sum((row < nl.radius) & (row > -1))) - 1 for row in d]

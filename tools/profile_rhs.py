@@ -1,4 +1,7 @@
-"""Break one right-hand-side evaluation into its parts (grid build, EOS pass, interaction kernel).
+"""Break one right-hand-side evaluation into its parts.
+
+Parts: neighbour-list build (hash grid + list, done every few steps), the per-evaluation list
+check, the EOS pass and the pair loop; then a whole evaluation and a whole step.
 
     python tools/profile_rhs.py [--device cuda:0] [--n 1000000 4000000]
 
@@ -24,7 +27,10 @@ def profile(n: int, device: str, sort_every: int, block_dim: int = 256) -> dict:
     b = sim.buf
 
     def build():
-        sim.grid.build(b.x, 2.0 * sim.h)
+        sim.nlist.build(b.x, 2.0 * sim.h * (1.0 + sim.nlist.skin))
+
+    def check():
+        sim.nlist.ensure(b.x, 2.0 * sim.h)
 
     def eos():
         sim._eos_pass(b.rho)
@@ -39,7 +45,11 @@ def profile(n: int, device: str, sort_every: int, block_dim: int = 256) -> dict:
         sim.step(1)
 
     out = {"n": sim.n, "device": str(sim.device), "sort_every": sort_every, "block_dim": block_dim}
-    for name, fn in (("build", build), ("eos", eos), ("interact", interact), ("rhs", rhs), ("step", step)):
+    sim.step(20)
+    out["list_builds_per_step"] = sim.nlist.builds / sim.step_count
+    out["list_capacity"] = sim.nlist.capacity
+    parts = (("list_build", build), ("list_check", check), ("eos", eos), ("interact", interact))
+    for name, fn in (*parts, ("rhs", rhs), ("step", step)):
         out[f"ms_{name}"] = round(1e3 * _timed(fn, sim.device), 4)
     return out
 

@@ -1,0 +1,246 @@
+"""`sphwarp dispersion curve|critical`: the dispersion relation (3.12)-(3.15) from the command line.
+
+    sphwarp dispersion curve --rho 0.95 --h 1.3 --n 4 --eps 0.2 --angle 0 [--hessian directional|laplacian]
+        [--r-model constant|perturbed] [--branch longitudinal|transverse] [--csv F] [--png F] [--json]
+    sphwarp dispersion critical --rho 0.95 --h 1.3 --n 4 --angle 0 [...] [--json]
+
+Units: dp = rho0 = c0 = 1 (k in 1/dp; omega/c_s printed).  Bad values raise UsageError (one line,
+exit code 2, through :func:`sphwarp.cli.main`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from . import dispersion as disp
+
+
+def _number(positive: bool):
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not math.isfinite(v) or (positive and v <= 0) or (not positive and v < 0):
+            bound = ">" if positive else ">="
+            raise argparse.ArgumentTypeError(f"expected a finite number {bound} 0, got {text!r}")
+        return v
+
+    return parse
+
+
+def _angle(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an angle in degrees, got {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite angle in degrees, got {text!r}")
+    return v
+
+
+def _count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}") from None
+    if v < 2:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}")
+    return v
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add `dispersion` with its `curve` and `critical` subcommands to the `sphwarp` parser."""
+    d = subparsers.add_parser("dispersion", help="dispersion relation of the lattice (paper section 3)")
+    sub = d.add_subparsers(dest="dispersion_command", required=True, parser_class=type(d))
+
+    def common(sp, eps: bool):
+        sp.add_argument("--rho", type=_number(True), default=0.95, help="rho / rho0 (default 0.95)")
+        sp.add_argument("--h", type=_number(True), default=1.3, help="h / dp (default 1.3)")
+        sp.add_argument("--n", type=_number(True), default=4.0, help="exponent n of f^n (default 4)")
+        if eps:
+            sp.add_argument("--eps", type=_number(False), default=0.2, help="artificial pressure eps")
+        sp.add_argument("--gamma", type=_number(True), default=7.0, help="Tait exponent (default 7)")
+        sp.add_argument("--eos", choices=disp.EOS_KINDS, default="tait")
+        sp.add_argument("--angle", type=_angle, default=0.0, help="direction, degrees from x (default 0)")
+        sp.add_argument("--dim", type=int, choices=(1, 2), default=2, help="2: square lattice, 1: chain")
+        sp.add_argument("--hessian", choices=disp.HESSIANS, default="directional")
+        sp.add_argument("--r-model", choices=disp.R_MODELS, default="constant")
+        sp.add_argument("--branch", choices=disp.BRANCHES, default="longitudinal")
+        sp.add_argument(
+            "--kmax", default="pi", help="pi (k in (0, pi/dp]), zone (Brillouin-zone edge) or a number"
+        )
+        sp.add_argument("--json", action="store_true", help="print one JSON object")
+
+    c = sub.add_parser("curve", help="omega/c_s against k")
+    common(c, eps=True)
+    c.add_argument("--points", type=_count, default=64, help="number of k values (default 64)")
+    c.add_argument("--csv", help="write k, omega2, omega_over_cs to this CSV file")
+    c.add_argument("--png", help="plot omega/c_s against k to this PNG file")
+    k = sub.add_parser("critical", help="critical eps over the ray and the k where it binds")
+    common(k, eps=False)
+    return d
+
+
+def _lattice(args, eps: float):
+    from ..cli import UsageError
+
+    kmax = args.kmax
+    if kmax not in ("pi", "zone"):
+        try:
+            kmax = float(kmax)
+        except ValueError:
+            kmax = math.nan
+        if not (math.isfinite(kmax) and kmax > 0):
+            raise UsageError(f"--kmax {args.kmax!r}: expected pi, zone or a number > 0")
+    if args.branch == "transverse" and args.dim == 1:
+        raise UsageError("--branch transverse: a 1D chain (--dim 1) has no transverse branch")
+    if args.dim == 1 and args.angle != 0.0:
+        raise UsageError("--angle: a 1D chain has only the x direction (omit --angle or use 0)")
+    try:
+        p = disp.Lattice(
+            rho=args.rho,
+            h=args.h,
+            n=args.n,
+            eps=eps,
+            gamma=args.gamma,
+            dim=args.dim,
+            angle=args.angle,
+            hessian=args.hessian,
+            r_model=args.r_model,
+            eos=args.eos,
+        )
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    return p, kmax
+
+
+def _check_output(path: str | None, suffix: str, flag: str) -> None:
+    from ..cli import UsageError
+
+    if path is None:
+        return
+    out = Path(path)
+    if out.suffix.lower() != suffix:
+        raise UsageError(f"{flag} {path!r}: expected a {suffix} file name")
+    if not out.parent.exists():
+        raise UsageError(f"{flag} {path!r}: folder {str(out.parent)!r} does not exist")
+
+
+def run(args) -> int:
+    """Run `sphwarp dispersion curve|critical`; returns the exit code."""
+    if args.dispersion_command == "curve":
+        return _curve(args)
+    return _critical(args)
+
+
+def _curve(args) -> int:
+    import numpy as np
+
+    p, kmax = _lattice(args, args.eps)
+    _check_output(args.csv, ".csv", "--csv")
+    _check_output(args.png, ".png", "--png")
+    k = disp.k_grid(p, kmax, args.points)
+    om2 = disp.omega2(p, k, args.branch)
+    ratio = disp.omega_over_cs(om2, p)
+    unstable = k[om2 < 0]
+    if args.csv:
+        np.savetxt(
+            args.csv,
+            np.column_stack([k, om2, ratio]),
+            delimiter=",",
+            header="k,omega2,omega_over_cs",
+            comments="",
+        )
+    if args.png:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(5, 3.6))
+        ax.plot(k[om2 >= 0], ratio[om2 >= 0], "o", ms=3, label="stable")
+        if len(unstable):
+            ax.plot(unstable, np.zeros_like(unstable), "x", color="C3", label="unstable (omega^2 < 0)")
+        ax.set_xlabel("k dp")
+        ax.set_ylabel("omega / c_s")
+        ax.set_title(_title(p, args.branch), fontsize=9)
+        ax.set_xlim(0, k[-1] * 1.02)
+        ax.set_ylim(bottom=0)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(args.png, dpi=120)
+        plt.close(fig)
+    summary = {
+        "rho": p.rho,
+        "h": p.h,
+        "n": p.n,
+        "eps": p.eps,
+        "gamma": p.gamma,
+        "eos": p.eos,
+        "angle": p.angle,
+        "dim": p.dim,
+        "hessian": p.hessian,
+        "r_model": p.r_model,
+        "branch": args.branch,
+        "stable": bool(np.all(om2 >= 0)),
+        "k_unstable": [float(x) for x in unstable],
+        "k": [float(x) for x in k],
+        "omega2": [float(x) for x in om2],
+        "omega_over_cs": [float(x) for x in ratio],
+    }
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"# {_title(p, args.branch)}")
+    print(f"{'k':>9} {'omega^2':>13} {'omega/c_s':>11}")
+    for kk, o2, r in zip(k, om2, ratio, strict=True):
+        print(f"{kk:9.4f} {o2:13.6e} {r:11.5f}" + ("  unstable" if o2 < 0 else ""))
+    print("stable for all k" if summary["stable"] else f"unstable for {len(unstable)} of {len(k)} k values")
+    return 0
+
+
+def _title(p, branch: str) -> str:
+    where = "chain" if p.dim == 1 else f"angle {p.angle:g} deg"
+    return (
+        f"rho/rho0 {p.rho:g}, h/dp {p.h:g}, n {p.n:g}, eps {p.eps:g}, {where}, {branch}, "
+        f"{p.hessian}, R {p.r_model}"
+    )
+
+
+def _critical(args) -> int:
+    p, kmax = _lattice(args, 0.0)
+    res = disp.critical_eps(p, branch=args.branch, kmax=kmax)
+    out = {
+        "rho": p.rho,
+        "h": p.h,
+        "n": p.n,
+        "gamma": p.gamma,
+        "eos": p.eos,
+        "angle": p.angle,
+        "dim": p.dim,
+        "hessian": p.hessian,
+        "r_model": p.r_model,
+        "branch": args.branch,
+        "pressure": p.pressure,
+        **res.as_dict(),
+    }
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"# {_title(p, args.branch).replace(', eps 0', '')}")
+    if not math.isfinite(res.eps_crit):
+        print(f"eps_crit = inf (no eps stabilises the branch; omega^2 < 0 at k = {res.k_bind:.6g} / dp)")
+    elif res.eps_crit == 0.0:
+        print("eps_crit = 0 (stable without artificial pressure)")
+    else:
+        print(
+            f"eps_crit = {res.eps_crit:.6f}  (bisection {res.eps_bisect:.6f}), "
+            f"binding at k = {res.k_bind:.6f} / dp"
+        )
+    if math.isfinite(res.eps_max):
+        print(f"eps above {res.eps_max:.6f} destabilises another k")
+    return 0
