@@ -5,10 +5,16 @@ from __future__ import annotations
 from sphwarp.config import Config
 from sphwarp.particles import Particles
 
-from . import ball, expansion_1d
+from . import ball, expansion_1d, lattice
 
 
 def build(config: Config) -> Particles:
     """Initial particles for a validated config."""
-    builders = {"expansion_1d": expansion_1d.build, "disk": ball.build, "sphere": ball.build}
+    builders = {
+        "expansion_1d": expansion_1d.build,
+        "disk": ball.build,
+        "sphere": ball.build,
+        "lattice": lattice.build,
+        "lattice_1d": lattice.build,
+    }
     return builders[config.builder](config)

@@ -9,8 +9,9 @@ particles near the origin to an imposed plane wave (3.4)-(3.6):
    the solver's d rho/dt is the linear operator L of (3.2), and delta = X L e cos(k.r) is the density
    perturbation that (3.2) integrated once gives for a displacement X e cos(k.r);
 2. the response dF/dX is a central difference in amplitude, F(+X) - F(-X) over 2X, extrapolated to
-   X -> 0 from X and X/2 (Richardson, error O(X^4)), or from X, X/2, X/4 where neighbours sit on a kink
-   of W''' (q = 1 or q = 2, when h = dp or 1.5 dp: an O(X) error term), fitted by least squares
+   X -> 0 from X and X/2 (Richardson, error O(X^4)), or, where neighbours sit on a kink of W'''
+   (q = 1 or q = 2, when h = dp or 1.5 dp: an O(X) error term), by a least-squares quadratic in X
+   over X, X/2, X/4, X/8; fitted by least squares
    over the probe particles |x|, |y| <= PROBE dp against cos(k.r_b);
 3. D e = -dF/dX for e = x^, y^ gives the columns of D.
 
@@ -37,6 +38,7 @@ from ..simulation import Simulation
 from .dispersion import Lattice, omega2, omega_over_cs
 
 PROBE = 4  # the response is fitted over the particles with |x|, |y| <= PROBE dp
+LINEAR_LIMIT = 20.0  # dynamic check: fit while the mode amplitude is below 20x its initial value
 EPS_FROZEN = 1e-30  # "R frozen": same kernel variant as eps > 0, R_a ~ 1e-30 |A| is zero in float32
 
 
@@ -127,7 +129,11 @@ def solver_bloch_matrix(
     # and X, X/2 suffice (fewer small amplitudes: less float32 noise).
     r = np.linalg.norm(s - s[np.argmin(np.linalg.norm(s, axis=1))], axis=1)
     kink = bool(np.any((np.abs(r - p.h) < 1e-9) | (np.abs(r - 2.0 * p.h) < 1e-9)))
-    amps = (amplitude, 0.5 * amplitude, 0.25 * amplitude) if kink else (amplitude, 0.5 * amplitude)
+    if kink:  # least squares on C0 + a X + b X^2 over X, X/2, X/4, X/8 (powers of 2: exact at k = pi)
+        amps = tuple(amplitude * 2.0**-j for j in range(4))
+        fit = np.linalg.pinv(np.stack([np.ones(4), np.array(amps), np.array(amps) ** 2], axis=1))[0]
+    else:
+        amps = (amplitude, 0.5 * amplitude)
     parts = {"pos": np.zeros((2, 2)), "rho": np.zeros((2, 2)), "rho_frozen": np.zeros((2, 2))}
     for j in range(dim):
         e = np.zeros(dim)
@@ -148,7 +154,7 @@ def solver_bloch_matrix(
                     f.append(weight @ fb / (weight @ weight))
                 c.append((f[0] - f[1]) / (2.0 * amp))
             if kink:  # C(X) = C0 + a X + b X^2 + O(X^3)
-                return -(8.0 * c[2] - 6.0 * c[1] + c[0]) / 3.0
+                return -(fit @ np.array(c))
             return -(4.0 * c[1] - c[0]) / 3.0  # C(X) = C0 + b X^2 + O(X^4)
 
         parts["pos"][:dim, j] = response("pos", eps_saved)
@@ -212,9 +218,10 @@ def dynamic_check(
     solver's own (3.2), as in :func:`solver_bloch_matrix`), at rest.  The mode amplitude a(t) is the
     least-squares projection of the x-displacement of the central particles (|x|, |y| <= probe dp)
     on cos(k x).  For omega^2 > 0, a = X cos(omega t); for omega^2 < 0, a = X cosh(g t), g^2 = -omega^2;
-    omega^2 is fitted on these forms.  The lattice edges are free surfaces: their disturbance moves
-    inwards at ~ c_s, so the default t_end (one period or 4 e-foldings, whichever is shorter) is capped
-    at 0.8 of the time sound needs to cross from the edge to the probe region.
+    omega^2 is fitted on these forms while |a| < 20 X (linear regime).  The lattice edges are free
+    surfaces: their disturbance moves inwards at ~ c_s, so the default t_end (one period or 4
+    e-foldings, whichever is shorter) is capped at 0.8 of the time sound needs to cross from the edge
+    to the probe region.
     """
     sim = sim or lattice_simulation(p, cells=cells, device=device, dt=dt)
     s = sim.initial.x.astype(np.float64)
@@ -242,7 +249,9 @@ def dynamic_check(
         amps.append(float(disp @ w / (w @ w)) / amplitude)
     t = np.array(ts)
     a = np.array(amps)
-    meas = _fit_omega2(t, a, pred)
+    big = np.nonzero(np.abs(a) > LINEAR_LIMIT)[0]
+    last = big[0] if len(big) else len(a)  # fit the linear regime only
+    meas = _fit_omega2(t[:last], a[:last], pred)
     return DynamicResult(t=t, amplitude=a, omega2_predicted=pred, omega2_measured=meas, eps=p.eps)
 
 
