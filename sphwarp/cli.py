@@ -50,6 +50,21 @@ def _device(text: str) -> str:
     raise argparse.ArgumentTypeError(f"expected cpu or cuda:N, got {text!r}")
 
 
+def _port(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = -1
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a port number 0-65535 (0: any free port), got {text!r}")
+    return v
+
+
+def _view_options(sp) -> None:
+    sp.add_argument("--port", type=_port, default=8080, help="viewer port (default 8080; 0: any free)")
+    sp.add_argument("--host", default="127.0.0.1", help="viewer address (default 127.0.0.1; 0.0.0.0: all)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="sphwarp", description="SPH without a tensile instability (Monaghan 2000) on Warp.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -63,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
         )
 
     r = sub.add_parser("run", help="run a scene, optionally writing HDF5")
-    r.add_argument("scene", help="built-in scene name or a .toml file")
+    r.add_argument("scene", nargs="?", help="built-in scene name or a .toml file")
     common(r)
     g = r.add_mutually_exclusive_group()
     g.add_argument("--t-end", type=_positive_float, help="end time (default: the scene's t_end)")
@@ -73,8 +88,29 @@ def build_parser() -> argparse.ArgumentParser:
         "--every", type=_positive_int, default=None, help="write a frame every K steps (default 50)"
     )
     r.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    r.add_argument(
+        "--checkpoint-every", type=_positive_int, metavar="K", help="write a restart file every K steps"
+    )
+    r.add_argument("--checkpoint", metavar="FILE", help="restart file (default: OUT with .ckpt.h5)")
+    r.add_argument("--restart", metavar="FILE", help="continue from a checkpoint (scene and config from it)")
+    r.add_argument("--unsafe-dt", action="store_true", help="allow a dt above the stable bound")
+    r.add_argument("--view", action="store_true", help="watch and steer the run in a browser (viser)")
+    _view_options(r)
 
     sub.add_parser("scenes", help="list the built-in scenes")
+
+    v = sub.add_parser("view", help="live browser viewer of a scene, or replay of a .h5 run file")
+    v.add_argument("scene", help="built-in scene name, a .toml file, or a .h5 run file to replay")
+    common(v)
+    _view_options(v)
+
+    rd = sub.add_parser("render", help="render a .h5 run file to .mp4, .gif or a folder of PNG frames")
+    rd.add_argument("file", help="HDF5 run file (sphwarp run --out)")
+    rd.add_argument("--out", required=True, help="movie.mp4, movie.gif or a folder for PNG frames")
+    rd.add_argument("--field", choices=["pressure", "density", "speed"], default="pressure")
+    rd.add_argument("--fps", type=_positive_float, default=10.0, help="frames per second (default 10)")
+    rd.add_argument("--size", type=_positive_int, default=640, help="plot size in pixels (default 640)")
+    rd.add_argument("--range", type=float, nargs=2, metavar=("MIN", "MAX"), help="fixed colour range")
 
     c = sub.add_parser("check", help="run a paper test case and print its metrics")
     c.add_argument("case", choices=["expansion_1d", "disk"])
@@ -116,57 +152,227 @@ def cmd_scenes(_args) -> int:
     return 0
 
 
-def cmd_run(args) -> int:
-    from .io import HDF5Writer, OutputExistsError
-    from .progress import Progress
+def _output_path(path: str, force: bool, what: str) -> Path:
+    out = Path(path)
+    if out.suffix not in (".h5", ".hdf5"):
+        raise UsageError(f"{what} {path!r}: expected a .h5 or .hdf5 file name")
+    if out.exists() and not force:
+        raise UsageError(f"output file {path!r} exists: pass --force to overwrite it")
+    if not out.parent.exists():
+        raise UsageError(f"output folder {str(out.parent)!r} does not exist")
+    return out
+
+
+def _run_setup(args):
+    """Validate every option of `run` and build the simulation, before any file is touched."""
+    from .config import config_from_dict
+    from .io import read_checkpoint
     from .simulation import Simulation
 
-    config = load_scene(args.scene, _overrides(args.set))
-    if args.out:
-        out = Path(args.out)
-        if out.exists() and not args.force:
-            raise UsageError(f"output file {args.out!r} exists: pass --force to overwrite it")
-        if not out.parent.exists():
-            raise UsageError(f"output folder {str(out.parent)!r} does not exist")
-        if out.suffix not in (".h5", ".hdf5"):
-            raise UsageError(f"--out {args.out!r}: expected a .h5 or .hdf5 file name")
-    if args.every and not args.out:
+    if args.restart:
+        if args.scene or args.set:
+            raise UsageError("--restart takes the scene and its config from the file: drop SCENE and --set")
+        try:
+            cfg, units, arrays, scalars = read_checkpoint(args.restart)
+        except ValueError as e:
+            raise UsageError(str(e)) from None
+        config = config_from_dict(cfg, units)
+    elif not args.scene:
+        raise UsageError("run needs a SCENE (or --restart FILE)")
+    else:
+        config = load_scene(args.scene, _overrides(args.set))
+    out = _output_path(args.out, args.force, "--out") if args.out else None
+    if args.every and not out:
         raise UsageError("--every needs --out")
+    ckpt = None
+    if args.checkpoint_every or args.checkpoint:
+        if not args.checkpoint_every:
+            raise UsageError("--checkpoint needs --checkpoint-every K")
+        if not args.checkpoint and not out:
+            raise UsageError("--checkpoint-every needs --out or --checkpoint FILE")
+        ckpt = Path(args.checkpoint) if args.checkpoint else out.with_name(out.stem + ".ckpt.h5")
+        _output_path(str(ckpt), True, "--checkpoint")
+        if out and ckpt.resolve() == out.resolve():
+            raise UsageError("--checkpoint must differ from --out")
     _check_device(args.device)
     sim = Simulation(config, device=args.device)
-    every = args.every or 50
-    writer = None
-    if args.out:
+    if args.restart:
         try:
-            writer = HDF5Writer(args.out, sim, force=args.force)
-        except OutputExistsError as e:
-            raise UsageError(str(e)) from None
+            sim.restore(arrays, scalars)
+        except (KeyError, ValueError) as e:
+            raise UsageError(f"checkpoint {args.restart!r} does not fit its config: {e}") from None
+    if config.dt is not None and config.dt > sim.dt_limit() and not args.unsafe_dt:
+        raise UsageError(
+            f"dt = {config.dt:g} is above the stable bound {sim.dt_limit():.3g} "
+            "(0.4 h / (c_max (1 + 1.2 alpha) + 2.4 beta v_max)): lower it or pass --unsafe-dt"
+        )
+    if args.t_end is not None and args.t_end <= sim.t:
+        raise UsageError(f"--t-end {args.t_end:g} is not after the restart time {sim.t:g}")
+    return sim, out, ckpt
+
+
+def cmd_run(args) -> int:
+    if args.view:
+        return _run_view(args)
+    import signal
+
+    from .io import HDF5Writer, write_checkpoint
+    from .progress import Progress
+    from .simulation import SimulationError
+
+    sim, out, ckpt = _run_setup(args)
+    config = sim.config
+    writer = HDF5Writer(out, sim, force=args.force) if out else None
     bar = Progress(f"{config.scene} ({sim.n} particles, {sim.device})")
+    start = f" from t = {sim.t:.6g} (step {sim.step_count})" if args.restart else ""
     print(
         f"sphwarp run {config.scene}: {sim.n} particles, dim {sim.dim}, device {sim.device}, "
-        f"integrator {config.integrator}, eps {config.eps:g}",
+        f"integrator {config.integrator}, eps {config.eps:g}{start}",
         file=sys.stderr,
     )
-    interrupted = False
+    every = args.every or 50
+
+    def on_frame(s) -> None:
+        if writer and (s.step_count - first_step) % every == 0:
+            writer.write(s)
+        if ckpt and s.step_count != first_step and (s.step_count - first_step) % args.checkpoint_every == 0:
+            write_checkpoint(ckpt, s)
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    first_step = sim.step_count
+    previous = signal.signal(signal.SIGTERM, on_term)
+    status, failure = "complete", None
     try:
-        sim.run(
-            t_end=args.t_end,
-            steps=args.steps,
-            every=every if writer else 0,
-            callback=writer.write if writer else None,
-            progress=bar,
+        t_end = args.t_end
+        if args.steps is None and t_end is None and args.restart:
+            t_end = max(config.t_end, sim.t)
+        period = (
+            math.gcd(every, args.checkpoint_every) if ckpt and writer else (args.checkpoint_every or every)
         )
+        sim.run(t_end=t_end, steps=args.steps, every=period, callback=on_frame, progress=bar)
     except KeyboardInterrupt:
-        interrupted = True
+        status = "interrupted"
+    except SimulationError as e:
+        status, failure = "failed", str(e)
     finally:
+        signal.signal(signal.SIGTERM, previous)
         bar.close()
         if writer:
-            if interrupted and writer.frames:
-                writer.write()  # the state reached when interrupted
-            path = writer.close(complete=not interrupted, interrupted=interrupted)
+            writer.write()  # the last state reached (after a blow-up: the last good one)
+            if failure:
+                writer.f.attrs["failure"] = failure
+            path = writer.close(complete=status == "complete", interrupted=status == "interrupted")
             print(f"wrote {path} ({writer.frames} frames) and {path.with_suffix('.xdmf')}", file=sys.stderr)
-    print(f"done: t = {sim.t:.6g}, {sim.step_count} steps" + (" (interrupted)" if interrupted else ""))
-    return 130 if interrupted else 0
+        if ckpt:
+            print(f"wrote checkpoint {write_checkpoint(ckpt, sim)} at step {sim.step_count}", file=sys.stderr)
+    if failure:
+        print(f"sphwarp: {failure}", file=sys.stderr)
+        return 3
+    print(
+        f"done: t = {sim.t:.6g}, {sim.step_count} steps"
+        + (" (interrupted)" if status == "interrupted" else "")
+    )
+    return 130 if status == "interrupted" else 0
+
+
+def _run_view(args, sim=None) -> int:
+    """`run --view` / `view SCENE`: the live viewer; Ctrl-C stops it (and closes --out)."""
+    from .io import HDF5Writer
+    from .viewer import Viewer
+
+    if getattr(args, "checkpoint_every", None) or getattr(args, "restart", None):
+        raise UsageError("--view does not combine with --checkpoint-every or --restart")
+    if sim is None:
+        sim, out, _ = _run_setup(args)
+    else:
+        out = None
+    writer = HDF5Writer(out, sim, force=args.force) if out else None
+    pause_at_step = getattr(args, "steps", None)
+    pause_at_t = None if pause_at_step else (getattr(args, "t_end", None) or sim.config.t_end)
+    try:
+        viewer = Viewer(
+            sim,
+            host=args.host,
+            port=args.port,
+            writer=writer,
+            every=getattr(args, "every", None) or 50,
+            pause_at_step=pause_at_step,
+            pause_at_t=pause_at_t,
+        )
+    except OSError as e:
+        if writer:
+            writer.close(complete=False)
+        raise UsageError(f"cannot start the viewer on {args.host}:{args.port}: {e}") from None
+    until = f"step {pause_at_step}" if pause_at_step else f"t = {pause_at_t:g}"
+    print(
+        f"sphwarp viewer: {viewer.url}  ({sim.config.scene}, {sim.n} particles, device {sim.device}; "
+        f"pauses at {until}; Ctrl-C stops)",
+        flush=True,
+    )
+    viewer.start()
+    try:
+        viewer.wait()
+    except KeyboardInterrupt:
+        pass
+    path = viewer.stop()
+    if path:
+        print(f"wrote {path} ({writer.frames} frames) and {path.with_suffix('.xdmf')}", file=sys.stderr)
+    print(f"stopped: t = {sim.t:.6g}, {sim.step_count} steps")
+    return 130
+
+
+def cmd_view(args) -> int:
+    if Path(args.scene).suffix in (".h5", ".hdf5"):
+        from .viewer import ReplayViewer
+
+        if args.set:
+            raise UsageError("--set applies to scenes, not to a run file")
+        if not Path(args.scene).is_file():
+            raise UsageError(f"run file {args.scene!r} does not exist")
+        try:
+            viewer = ReplayViewer(args.scene, host=args.host, port=args.port)
+        except (OSError, KeyError, ValueError) as e:
+            raise UsageError(f"cannot replay {args.scene!r}: {e}") from None
+        print(f"sphwarp replay: {viewer.url}  ({viewer.frames} frames; Ctrl-C stops)", flush=True)
+        viewer.start()
+        try:
+            viewer.wait()
+        except KeyboardInterrupt:
+            pass
+        return 130
+    args.view, args.out, args.force, args.every, args.steps, args.t_end = True, None, False, None, None, None
+    args.checkpoint_every = args.checkpoint = args.restart = None
+    args.unsafe_dt = False
+    return _run_view(args)
+
+
+def cmd_render(args) -> int:
+    from .progress import Progress
+    from .render import render_file
+
+    src = Path(args.file)
+    if not src.is_file():
+        raise UsageError(f"run file {args.file!r} does not exist")
+    out = Path(args.out)
+    if out.suffix.lower() not in (".mp4", ".gif") and out.suffix:
+        raise UsageError(f"--out {args.out!r}: expected movie.mp4, movie.gif or a folder name")
+    if not out.parent.exists():
+        raise UsageError(f"output folder {str(out.parent)!r} does not exist")
+    if args.range and not args.range[1] > args.range[0]:
+        raise UsageError("--range MIN MAX needs MAX > MIN")
+    bar = Progress(f"render {src.name} -> {out.name}")
+    try:
+        path = render_file(
+            src, out, field=args.field, fps=args.fps, size=args.size, vrange=args.range, progress=bar
+        )
+    except (RuntimeError, ValueError, OSError, KeyError) as e:
+        raise UsageError(str(e)) from None
+    finally:
+        bar.close()
+    print(f"wrote {path}")
+    return 0
 
 
 def cmd_check(args) -> int:
@@ -232,6 +438,8 @@ COMMANDS = {
     "check": cmd_check,
     "bench": cmd_bench,
     "dispersion": cmd_dispersion,
+    "view": cmd_view,
+    "render": cmd_render,
 }
 
 

@@ -292,6 +292,14 @@ def resolve(scene: str, base: dict, overrides: dict, units: str | None = None) -
     )
 
 
+def config_from_dict(d: dict, units: str | None = None) -> Config:
+    """Rebuild a validated config from :meth:`Config.to_json` output (e.g. a checkpoint's)."""
+    d = dict(d)
+    scene = d.pop("scene")
+    d.pop("dim", None)
+    return resolve(scene, d, {}, units=units)
+
+
 def load_scene(scene: str, overrides: dict | None = None) -> Config:
     """Built-in name or TOML path + overrides -> validated :class:`Config`."""
     name, base = _read_scene(scene)

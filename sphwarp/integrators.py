@@ -1,6 +1,7 @@
 """Time integrators (paper Appendix (A1)-(A8) and the two variants of section 4).
 
-Each integrator advances a :class:`sphwarp.simulation.Simulation` by one step of ``dt`` using only
+Each integrator advances a :class:`sphwarp.simulation.Simulation` by one step of ``dt``, leaving the
+step's start state in ``x0, v0, rho0`` (for a rollback after a blow-up), using only
 ``sim.evaluate`` (the right-hand side) and the linear-combination kernel :func:`lincomb`, so the
 algorithms read like the paper's equations.  Drift velocities are the XSPH ones (4.14) where the
 scene enables XSPH (``sim.move`` adds the correction), else the velocity itself.
@@ -133,6 +134,7 @@ class LeapfrogPC:
         s = sim.buf
         if not sim.derivatives_valid:  # first step: derivatives at the initial state
             sim.evaluate(s.x, s.v, s.rho, s.F0, s.D0, s.W0)
+        wp.copy(s.x0, s.x)  # the step's start state, kept for a rollback
         wp.copy(s.v0, s.v)
         wp.copy(s.rho0, s.rho)
         move(s.x, s.x, s.v0, sim.xsph(s.W0), 0.5 * dt, s.F0, 0.0)  # r_1/2

@@ -170,3 +170,52 @@ def write_xdmf(path: str | os.PathLike) -> Path:
     tmp.write_text(xml)
     os.replace(tmp, out)
     return out
+
+
+CHECKPOINT_KIND = "sphwarp-checkpoint"
+
+
+def write_checkpoint(path: str | os.PathLike, sim) -> Path:
+    """Everything needed to resume ``sim`` bit for bit, written atomically (temp name + rename).
+
+    The file holds the resolved config, the device arrays in their internal (cell-sorted) order,
+    the integrator's start-of-step derivatives where they carry over, the neighbour list, and
+    t, step, h, dp, eps.  The run's only randomness is the scene's initial noise, rebuilt from
+    ``seed`` in the config.
+    """
+    path = Path(path)
+    arrays, scalars = sim.snapshot()
+    tmp = path.with_name(path.name + ".part")
+    with h5py.File(tmp, "w") as f:
+        f.attrs.update(
+            kind=CHECKPOINT_KIND,
+            scene=sim.config.scene,
+            config=sim.config.to_json(),
+            units=sim.config.units,
+            sphwarp_version=__version__,
+            device=str(sim.device),
+            integrator=sim.config.integrator,
+        )
+        g = f.create_group("state")
+        for k, v in scalars.items():
+            g.attrs[k] = v
+        for k, a in arrays.items():
+            g.create_dataset(k, data=a)
+    os.replace(tmp, path)
+    return path
+
+
+def read_checkpoint(path: str | os.PathLike) -> tuple[dict, str, dict, dict]:
+    """(config as a dict, units, arrays, scalars) of a checkpoint; ValueError if it is not one."""
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("kind") != CHECKPOINT_KIND or "state" not in f:
+                raise ValueError(f"{str(path)!r} is not a sphwarp checkpoint (written by --checkpoint-every)")
+            config = json.loads(f.attrs["config"])
+            units = str(f.attrs["units"])
+            g = f["state"]
+            arrays = {k: g[k][()] for k in g.keys()}
+            scalars = {k: (v.item() if hasattr(v, "item") else v) for k, v in g.attrs.items()}
+    except OSError as e:
+        raise ValueError(f"cannot read checkpoint {str(path)!r}: {e}") from None
+    return config, units, arrays, scalars

@@ -118,13 +118,18 @@ class Simulation:
         self._eos = eos_kernel(config.eos)
         self._signal = signal_kernel(config.eos)
         self._reduce = wp.zeros(3, dtype=float, device=self.device)
+        self._bad = wp.zeros(4, dtype=int, device=self.device)
+        self.check_every = 1  # blow-up detection every step (0: off)
+        self.last_dt = 0.0
         self._g = wp.vec3(*(list(config.g) + [0.0] * (3 - self.dim)))
         x0 = self.initial.x
         pad = 4.0 * config.h
         self.nlist = NeighborList(
             self.dim, x0.min(axis=0) - pad, x0.max(axis=0) + pad, 2.0 * config.h, self.n, self.device
         )
+        self._health_bounds()
         self.reset()
+        self.dt_limit0 = self.dt_limit()
 
     def __del__(self):
         pool = getattr(self, "_pool", None)
@@ -328,17 +333,150 @@ class Simulation:
             self.integrator.step(self, h)
             self.t += h
             self.step_count += 1
+            self.last_dt = h
+            if self.check_every and self.step_count % self.check_every == 0:
+                try:
+                    self.check_health()
+                except SimulationError:
+                    self.rollback()  # leave the last good state in place
+                    raise
 
-    def check_finite(self) -> None:
-        """Raise :class:`SimulationError` if any position, velocity or density is not finite."""
-        for name, arr in (("x", self.buf.x), ("v", self.buf.v), ("rho", self.buf.rho)):
-            a = self._host(arr)
-            if not np.all(np.isfinite(a)):
-                bad = int(np.argwhere(~np.isfinite(a))[0][0])  # original particle index
-                raise SimulationError(
-                    f"non-finite {name} at particle {bad}, step {self.step_count}, t = {self.t:.6g} "
-                    "(time step too large or a parameter out of range?)"
-                )
+    def _health_bounds(self) -> None:
+        """Bounds of a sane state, far outside any physical run of the scene (blow-up detection)."""
+        p, c = self.initial, self.config
+        lo, hi = p.x.min(axis=0), p.x.max(axis=0)
+        margin = 10.0 * max(float(np.max(hi - lo)), 10.0 * c.h)
+        pad = [0.0] * (3 - self.dim)
+        self._lo = wp.vec3(*(list(lo - margin) + pad))
+        self._hi = wp.vec3(*(list(hi + margin) + pad))
+        self._vmax = 10.0 * (c.c0 + float(np.max(np.linalg.norm(p.v, axis=1))))
+        self._rho_range = (0.01 * c.rho0, 100.0 * c.rho0)
+
+    def check_health(self) -> None:
+        """Raise :class:`SimulationError` if the state is not sane; one device pass, 4 ints back.
+
+        Causes, in order: non-finite x, v or rho; speed above 10 (c0 + initial max speed);
+        density outside [0.01, 100] rho0; a particle 10 domain widths outside the initial box.
+        """
+        self._bad.fill_(self.n)
+        lo, hi = self._rho_range
+        b = self.buf
+        wp.launch(
+            _health,
+            self.n,
+            inputs=[b.x, b.v, b.rho, lo, hi, self._vmax, self._lo, self._hi, self._bad],
+            device=self.device,
+        )
+        bad = self._bad.numpy()
+        if np.all(bad >= self.n):
+            return
+        cause = int(np.argmax(bad < self.n))
+        particle = int(b.perm.numpy()[bad[cause]])
+        what = (
+            "non-finite position, velocity or density",
+            f"speed above {self._vmax:.3g}",
+            f"density outside [{lo:.3g}, {hi:.3g}]",
+            "particle left the domain",
+        )[cause]
+        raise SimulationError(
+            f"blow-up: {what} at particle {particle}, step {self.step_count}, t = {self.t:.6g}; "
+            f"likely cause: time step too large (dt = {self.last_dt:.3g}; stable bound at the start "
+            f"~{self.dt_limit0:.3g})"
+        )
+
+    def rollback(self) -> None:
+        """Return to the start of the last step (its state is kept in x0, v0, rho0)."""
+        b = self.buf
+        wp.copy(b.x, b.x0)
+        wp.copy(b.v, b.v0)
+        wp.copy(b.rho, b.rho0)
+        self.t -= self.last_dt
+        self.step_count -= 1
+        self.derivatives_valid = False
+        self.nlist.invalidate()
+
+    def dt_limit(self) -> float:
+        """A stable-step estimate: 0.4 h / (c_max (1 + 1.2 alpha) + 2.4 beta v_max) at the current state.
+
+        About twice the usual CFL safety of 0.2-0.3 (the sound and viscous conditions of Monaghan
+        1992), so a fixed dt above it is refused by ``sphwarp run`` unless ``--unsafe-dt``.
+        """
+        c = self.config
+        self._reduce.zero_()
+        b = self.buf
+        wp.launch(
+            self._signal, self.n, inputs=[b.v, b.rho, c.rho0, c.c0, c.gamma, self._reduce], device=self.device
+        )
+        cmax, vmax, _ = (float(r) for r in self._reduce.numpy())
+        return 0.4 * self.h / (cmax * (1.0 + 1.2 * c.alpha) + 2.4 * c.beta * vmax)
+
+    def memory_bytes(self) -> dict:
+        """Device bytes held by this simulation: state and work arrays, neighbour list, hash grid."""
+        b, nl = self.buf, self.nlist
+        arrays = [v for v in vars(b).values() if isinstance(v, wp.array)]
+        state = sum(a.capacity for a in arrays)
+        nlist = nl.counts.capacity + nl.nbrs.capacity + nl.x_ref.capacity
+        dims = nl.grid.dims
+        # Warp's hash grid: cell starts/ends per cell, and ids, cells and sort scratch per point
+        grid = 8 * dims[0] * dims[1] * dims[2] + 4 * 4 * self.n
+        total = state + nlist + grid
+        return {
+            "state": state,
+            "neighbour_list": nlist,
+            "hash_grid": grid,
+            "total": total,
+            "per_particle": total / self.n,
+            "list_capacity": nl.capacity,
+        }
+
+    # -- checkpoints -------------------------------------------------------------------------------
+    def snapshot(self) -> tuple[dict, dict]:
+        """Everything needed to continue this run bit for bit: device arrays (slot order) and scalars."""
+        b, nl = self.buf, self.nlist
+        arrays = {"x": b.x, "v": b.v, "rho": b.rho, "m": b.m, "perm": b.perm}
+        if self.derivatives_valid:
+            arrays.update(F0=b.F0, D0=b.D0, W0=b.W0)
+        if nl.valid:
+            arrays.update(nl_counts=nl.counts, nl_nbrs=nl.nbrs, nl_x_ref=nl.x_ref)
+        scalars = {
+            "t": self.t,
+            "step_count": self.step_count,
+            "dp": self.dp,
+            "h": self.h,
+            "eps": self.eps,
+            "derivatives_valid": self.derivatives_valid,
+            "nl_valid": nl.valid,
+            "nl_radius": nl.radius,
+            "nl_capacity": nl.capacity,
+            "nl_builds": nl.builds,
+        }
+        return {k: a.numpy() for k, a in arrays.items()}, scalars
+
+    def restore(self, arrays: dict, scalars: dict) -> None:
+        """Load a :meth:`snapshot` (of a simulation of the same config)."""
+        b, nl = self.buf, self.nlist
+        if arrays["x"].shape[0] != self.n:
+            raise ValueError(f"snapshot has {arrays['x'].shape[0]} particles, this simulation {self.n}")
+        for name in ("x", "v", "rho", "m", "perm"):
+            getattr(b, name).assign(arrays[name])
+        self.derivatives_valid = bool(scalars["derivatives_valid"])
+        if self.derivatives_valid:
+            b.F0.assign(arrays["F0"])
+            b.D0.assign(arrays["D0"])
+            b.W0.assign(arrays["W0"])
+        nl.valid = bool(scalars["nl_valid"])
+        if nl.valid:
+            nl.capacity = int(scalars["nl_capacity"])
+            nl.nbrs = wp.array(arrays["nl_nbrs"], dtype=int, device=self.device)
+            nl.counts.assign(arrays["nl_counts"])
+            nl.x_ref.assign(arrays["nl_x_ref"])
+            nl.radius = float(scalars["nl_radius"])
+        nl.builds = int(scalars["nl_builds"])
+        self.t = float(scalars["t"])
+        self.step_count = int(scalars["step_count"])
+        self.dp = float(scalars["dp"])
+        self.h = float(scalars["h"])
+        self.eps = float(scalars["eps"])
 
     def run(
         self,
@@ -377,14 +515,38 @@ class Simulation:
                 frac = (self.t + dt - start_t) / max(t_end - start_t, 1e-300)
             self.step(1, dt)
             if callback and every and (self.step_count - start_step) % every == 0:
-                self.check_finite()
                 callback(self)
                 last_cb = self.step_count
             if progress:
                 progress(self, frac)
-        self.check_finite()
         if callback and last_cb != self.step_count:
             callback(self)
+
+
+@wp.kernel
+def _health(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    rho_lo: float,
+    rho_hi: float,
+    vmax: float,
+    lo: wp.vec3,
+    hi: wp.vec3,
+    bad: wp.array(dtype=int),
+):
+    i = wp.tid()
+    xi = x[i]
+    vi = v[i]
+    r = rho[i]
+    if not (wp.isfinite(xi) and wp.isfinite(vi) and wp.isfinite(r)):
+        wp.atomic_min(bad, 0, i)
+    elif wp.length(vi) > vmax:
+        wp.atomic_min(bad, 1, i)
+    elif r < rho_lo or r > rho_hi:
+        wp.atomic_min(bad, 2, i)
+    elif wp.min(xi - lo) < 0.0 or wp.max(xi - hi) > 0.0:
+        wp.atomic_min(bad, 3, i)
 
 
 @wp.kernel
