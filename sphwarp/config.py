@@ -84,6 +84,13 @@ COMMON_KEYS: dict[str, Key] = {
         "paper_pc (Appendix), midpoint or leapfrog predictor-corrector",
         choices=("paper_pc", "midpoint", "leapfrog"),
     ),
+    "neighbour_search": Key(
+        "str",
+        "verlet",
+        "verlet (list of radius 2.3h, rebuilt when needed; fast) or grid (hash-grid query per evaluation; "
+        "less memory)",
+        choices=("verlet", "grid"),
+    ),
     "pc_evals": Key("int", 2, "paper_pc: 2 = F0 afresh at the corrected state, 1 = reuse", choices=(1, 2)),
 }
 

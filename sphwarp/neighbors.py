@@ -111,9 +111,10 @@ class NeighborList:
         self.grid = NeighborGrid(dim, lo, hi, support * (1.0 + skin), device=self.device)
         self.col_major = 0 if self.device.is_cpu else 1
         self.capacity = 0
-        self.counts = wp.zeros(n, dtype=int, device=self.device)
+        # allocated at the first build (a simulation using plain grid queries never builds)
+        self.counts = wp.zeros(1, dtype=int, device=self.device)
         self.nbrs = wp.zeros(1, dtype=int, device=self.device)
-        self.x_ref = wp.zeros(n, dtype=wp.vec3, device=self.device)
+        self.x_ref = wp.zeros(1, dtype=wp.vec3, device=self.device)
         self._most = wp.zeros(1, dtype=int, device=self.device)
         self._disp = wp.zeros(1, dtype=float, device=self.device)
         self.radius = 0.0
@@ -125,6 +126,9 @@ class NeighborList:
 
     def build(self, x: wp.array, radius: float) -> None:
         """All pairs closer than ``radius`` at positions ``x``."""
+        if self.counts.shape[0] != self.n:
+            self.counts = wp.zeros(self.n, dtype=int, device=self.device)
+            self.x_ref = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
         self.grid.build(x, radius)
         while True:
             self._most.zero_()

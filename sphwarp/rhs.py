@@ -40,6 +40,7 @@ class Features:
     xsph: bool = False
     body_force: bool = False
     n_int: int = 0  # whole exponent n of f^n compiled in (0: any real n, via pow)
+    verlet: bool = True  # neighbours from the Verlet list (else hash-grid queries)
 
 
 _EOS_CACHE: dict = {}
@@ -80,14 +81,61 @@ def fluid_rhs_kernel(f: Features):
     """The fused fluid right-hand side for a feature set (cached per set).
 
     Outputs dv/dt (2.1)+(2.4)+g and d rho/dt (3.2); with XSPH on, also the XSPH velocity
-    correction ``xsph_eps`` times the sum of (4.14), so dr/dt = v_a + dxsph_a.
+    correction ``xsph_eps`` times the sum of (4.14), so dr/dt = v_a + dxsph_a.  Neighbours come
+    from the Verlet list (``f.verlet``) or straight from hash-grid queries (less memory).
     """
     if f in _RHS_CACHE:
         return _RHS_CACHE[f]
     f_n = tensile_factor_int(f.n_int) if f.n_int > 0 else tensile_factor
 
+    @wp.func
+    def pair(
+        r_ab: wp.vec3,
+        r2: float,
+        va: wp.vec3,
+        rho_a: float,
+        pr2_a: float,
+        c_a: float,
+        vb: wp.vec3,
+        aux_b: wp.vec4,
+        h: float,
+        norm: float,
+        inv_w_dp: float,
+        eps: float,
+        n: float,
+        pos_rule: int,
+        alpha: float,
+        beta: float,
+    ):
+        """Neighbour b's share of dv_a/dt, d rho_a/dt and the XSPH sum (0 < r < 2h)."""
+        r = wp.sqrt(r2)
+        m_b = aux_b[0]  # aux = (m, rho, P/rho^2, c_s)
+        v_ab = va - vb
+        w = float(0.0)
+        if wp.static(f.artificial_pressure or f.xsph):
+            w, dwdr = cubic_w_dwdr(r, h, norm)
+        else:
+            dwdr = cubic_dwdr(r, h, norm)
+        grad_w = (dwdr / r) * r_ab
+        pr2_b = aux_b[2]
+        coef = pressure_term(pr2_a, pr2_b)
+        if wp.static(f.artificial_pressure):
+            coef += artificial_pressure_pair(pr2_a, pr2_b, eps, pos_rule) * f_n(w, inv_w_dp, n)
+        if wp.static(f.viscosity):
+            vr = wp.dot(v_ab, r_ab)
+            if wp.static(f.visc_all_pairs):
+                coef += artificial_viscosity(vr, r2, h, c_a, aux_b[3], rho_a, aux_b[1], alpha, beta)
+            else:
+                if vr < 0.0:
+                    coef += artificial_viscosity(vr, r2, h, c_a, aux_b[3], rho_a, aux_b[1], alpha, beta)
+        xs = wp.vec3(0.0)
+        if wp.static(f.xsph):
+            xs = xsph_term(m_b, rho_a, aux_b[1], v_ab, w)
+        return -(m_b * coef) * grad_w, continuity_term(m_b, v_ab, grad_w), xs
+
     @wp.kernel(module="unique", enable_backward=False)
     def fluid_rhs(
+        grid: wp.uint64,
         counts: wp.array(dtype=int),
         nbrs: wp.array(dtype=int),
         capacity: int,
@@ -111,7 +159,6 @@ def fluid_rhs_kernel(f: Features):
         dxsph: wp.array(dtype=wp.vec3),
     ):
         a = offset + wp.tid()  # offset: this launch's share of the particles (CPU threads)
-        n_all = x.shape[0]
         xa = x[a]
         va = v[a]
         aux_a = aux[a]
@@ -122,37 +169,28 @@ def fluid_rhs_kernel(f: Features):
         acc = wp.vec3(0.0)
         drho = float(0.0)
         xs = wp.vec3(0.0)
-        for j in range(counts[a]):
-            b = nbrs[list_index(a, j, n_all, capacity, col_major)]
-            r_ab = xa - x[b]
-            r2 = wp.dot(r_ab, r_ab)
-            if r2 < support2 and r2 > 0.0:
-                r = wp.sqrt(r2)
-                aux_b = aux[b]  # (m, rho, P/rho^2, c_s)
-                m_b = aux_b[0]
-                v_ab = va - v[b]
-                if wp.static(f.artificial_pressure or f.xsph):
-                    w, dwdr = cubic_w_dwdr(r, h, norm)
-                else:
-                    dwdr = cubic_dwdr(r, h, norm)
-                grad_w = (dwdr / r) * r_ab
-                drho += continuity_term(m_b, v_ab, grad_w)
-                pr2_b = aux_b[2]
-                coef = pressure_term(pr2_a, pr2_b)
-                if wp.static(f.artificial_pressure):
-                    coef += artificial_pressure_pair(pr2_a, pr2_b, eps, pos_rule) * f_n(w, inv_w_dp, n)
-                if wp.static(f.viscosity):
-                    vr = wp.dot(v_ab, r_ab)
-                    if wp.static(f.visc_all_pairs):
-                        coef += artificial_viscosity(vr, r2, h, c_a, aux_b[3], rho_a, aux_b[1], alpha, beta)
-                    else:
-                        if vr < 0.0:
-                            coef += artificial_viscosity(
-                                vr, r2, h, c_a, aux_b[3], rho_a, aux_b[1], alpha, beta
-                            )
-                if wp.static(f.xsph):
-                    xs += xsph_term(m_b, rho_a, aux_b[1], v_ab, w)
-                acc -= (m_b * coef) * grad_w
+        if wp.static(f.verlet):
+            n_all = x.shape[0]
+            for j in range(counts[a]):
+                b = nbrs[list_index(a, j, n_all, capacity, col_major)]
+                r_ab = xa - x[b]
+                r2 = wp.dot(r_ab, r_ab)
+                if r2 < support2 and r2 > 0.0:
+                    da, dr, dx = pair(r_ab, r2, va, rho_a, pr2_a, c_a, v[b], aux[b],
+                                      h, norm, inv_w_dp, eps, n, pos_rule, alpha, beta)  # fmt: skip
+                    acc += da
+                    drho += dr
+                    xs += dx
+        else:
+            for b in wp.hash_grid_query(grid, xa, 2.0 * h):
+                r_ab = xa - x[b]
+                r2 = wp.dot(r_ab, r_ab)
+                if b != a and r2 < support2 and r2 > 0.0:
+                    da, dr, dx = pair(r_ab, r2, va, rho_a, pr2_a, c_a, v[b], aux[b],
+                                      h, norm, inv_w_dp, eps, n, pos_rule, alpha, beta)  # fmt: skip
+                    acc += da
+                    drho += dr
+                    xs += dx
         if wp.static(f.body_force):
             acc += g
         dvdt[a] = acc

@@ -44,13 +44,14 @@ def features_for(c: Config, eps: float | None = None) -> Features:
         xsph=c.xsph,
         body_force=any(gk != 0.0 for gk in c.g),
         n_int=int(c.n) if float(c.n).is_integer() and 1 <= c.n <= 16 else 0,
+        verlet=c.neighbour_search == "verlet",
     )
 
 
 class Buffers:
     """Device arrays of the state and the integrator's work space (vec3 in every dimension)."""
 
-    def __init__(self, n: int, device):
+    def __init__(self, n: int, device, xsph: bool = True):
         def vec():
             return wp.zeros(n, dtype=wp.vec3, device=device)
 
@@ -59,8 +60,10 @@ class Buffers:
 
         self.x, self.v, self.rho, self.m = vec(), vec(), sca(), sca()
         self.x0, self.v0, self.rho0 = vec(), vec(), sca()
-        self.F0, self.D0, self.W0 = vec(), sca(), vec()  # derivatives at the step's start
-        self.F, self.D, self.W = vec(), sca(), vec()  # derivatives at the predicted state
+        # XSPH corrections W only where used (else 1-element placeholders the kernels never touch)
+        wvec = vec if xsph else (lambda: wp.zeros(1, dtype=wp.vec3, device=device))
+        self.F0, self.D0, self.W0 = vec(), sca(), wvec()  # derivatives at the step's start
+        self.F, self.D, self.W = vec(), sca(), wvec()  # derivatives at the predicted state
         self.p = sca()  # EOS pass: P and the packed neighbour data (m, rho, P/rho^2, c_s)
         self.aux = wp.zeros(n, dtype=wp.vec4, device=device)
         self.m_tmp = sca()
@@ -103,7 +106,7 @@ class Simulation:
         self.dim = config.dim
         self.initial = build(config)
         self.n = self.initial.n
-        self.buf = Buffers(self.n, self.device)
+        self.buf = Buffers(self.n, self.device, xsph=config.xsph)
         self.eps = float(config.eps)
         self.sort_every = sort_every
         self.block_dim = block_dim  # CUDA threads per block of the pair loop
@@ -235,7 +238,10 @@ class Simulation:
         """F = dv/dt, D = d rho/dt and W = XSPH correction at the state (x, v, rho)."""
         if self.config.h_mode == "follow":
             self._follow_expansion(x, rho)
-        self.nlist.ensure(x, 2.0 * self.h)
+        if self.config.neighbour_search == "verlet":
+            self.nlist.ensure(x, 2.0 * self.h)
+        else:
+            self.nlist.grid.build(x, 2.0 * self.h)
         self._eos_pass(rho)
         self._interact(x, v, F, D, W)
 
@@ -264,7 +270,7 @@ class Simulation:
             wp.launch(
                 kernel,
                 hi - lo,
-                inputs=[nl.counts, nl.nbrs, nl.capacity, nl.col_major, lo, *args],
+                inputs=[nl.grid.id, nl.counts, nl.nbrs, nl.capacity, nl.col_major, lo, *args],
                 device=self.device,
                 block_dim=self.block_dim,
             )
@@ -312,7 +318,7 @@ class Simulation:
         gid = wp.uint64(grid.id)
         pairs = [(b.x, b.x0), (b.v, b.v0), (b.rho, b.rho0), (b.m, b.m_tmp), (b.perm, b.perm_tmp)]
         if self.derivatives_valid:
-            pairs += [(b.F0, b.F), (b.D0, b.D), (b.W0, b.W)]
+            pairs += [(b.F0, b.F), (b.D0, b.D)] + ([(b.W0, b.W)] if self.config.xsph else [])
         for src, dst in pairs:
             wp.launch(_gather, self.n, inputs=[gid, src, dst], device=self.device)
         b.x, b.x0 = b.x0, b.x
@@ -468,8 +474,8 @@ class Simulation:
         if nl.valid:
             nl.capacity = int(scalars["nl_capacity"])
             nl.nbrs = wp.array(arrays["nl_nbrs"], dtype=int, device=self.device)
-            nl.counts.assign(arrays["nl_counts"])
-            nl.x_ref.assign(arrays["nl_x_ref"])
+            nl.counts = wp.array(arrays["nl_counts"], dtype=int, device=self.device)
+            nl.x_ref = wp.array(arrays["nl_x_ref"], dtype=wp.vec3, device=self.device)
             nl.radius = float(scalars["nl_radius"])
         nl.builds = int(scalars["nl_builds"])
         self.t = float(scalars["t"])

@@ -192,3 +192,23 @@ def test_threaded_pair_loop_is_identical(device):
     for sim in runs[1:]:
         np.testing.assert_array_equal(sim.positions(), runs[0].positions())
         np.testing.assert_array_equal(sim.densities(), runs[0].densities())
+
+
+def test_grid_and_verlet_neighbour_search_agree(device):
+    """The memory-lean hash-grid path and the Verlet-list path compute the same physics."""
+    from sphwarp import Simulation
+
+    sims = {
+        mode: Simulation.from_scene(
+            "disk", {"noise": 0.3, "neighbour_search": mode, "xsph": True}, device=device
+        )
+        for mode in ("verlet", "grid")
+    }
+    for sim in sims.values():
+        sim.run(steps=30)
+    a, b = sims["verlet"], sims["grid"]
+    # same pairs, possibly summed in another order: float32 round-off only
+    tol = 1e-5 * a.config.dp  # a few float32 ulps
+    np.testing.assert_allclose(a.positions(), b.positions(), rtol=0, atol=tol)
+    np.testing.assert_allclose(a.densities(), b.densities(), rtol=1e-5)
+    assert a.memory_bytes()["per_particle"] > b.memory_bytes()["per_particle"] + 80

@@ -4,7 +4,8 @@
 
 Counts every device array of a Simulation (state, predictor copies, derivatives, EOS pass,
 neighbour list at its grown capacity, the hash grid's cells and per-point arrays), after a
-few steps so the neighbour list has its working size.
+few steps so the neighbour list has its working size, for both neighbour searches, at sizes
+(126k disk, 65k sphere) where the per-particle cost has settled.
 """
 
 from __future__ import annotations
@@ -23,12 +24,15 @@ def main() -> None:
     ap.add_argument("--device", default="cpu")
     a = ap.parse_args()
     wp.config.log_level = wp.LOG_WARNING
-    for scene in ("disk", "sphere", "expansion_1d"):
-        sim = Simulation.from_scene(scene, {}, device=a.device)
-        sim.step(5)
-        m = sim.memory_bytes()
-        m.update(scene=scene, dim=sim.dim, n=sim.n, largest_n=int(a.budget_gb * 1e9 / m["per_particle"]))
-        print(json.dumps(m))
+    cases = [("disk", {"dp": 0.0005}), ("sphere", {"dp": 0.004}), ("expansion_1d", {})]
+    for scene, overrides in cases:
+        for mode in ("verlet", "grid"):
+            sim = Simulation.from_scene(scene, {**overrides, "neighbour_search": mode}, device=a.device)
+            sim.step(2)
+            m = sim.memory_bytes()
+            m.update(scene=scene, neighbour_search=mode, dim=sim.dim, n=sim.n)
+            m["largest_n"] = int(a.budget_gb * 1e9 / m["per_particle"])
+            print(json.dumps(m), flush=True)
 
 
 if __name__ == "__main__":
