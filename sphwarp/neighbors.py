@@ -80,9 +80,13 @@ def _build_list(
 
 
 @wp.kernel
-def _max_displacement(x: wp.array(dtype=wp.vec3), x_ref: wp.array(dtype=wp.vec3), out: wp.array(dtype=float)):
+def _moved_beyond(
+    x: wp.array(dtype=wp.vec3), x_ref: wp.array(dtype=wp.vec3), limit2: float, flag: wp.array(dtype=int)
+):
     i = wp.tid()
-    wp.atomic_max(out, 0, wp.length(x[i] - x_ref[i]))
+    d = x[i] - x_ref[i]
+    if wp.dot(d, d) > limit2:  # rare: a plain store, no atomic traffic from every thread
+        flag[0] = 1
 
 
 @wp.func
@@ -116,7 +120,7 @@ class NeighborList:
         self.nbrs = wp.zeros(1, dtype=int, device=self.device)
         self.x_ref = wp.zeros(1, dtype=wp.vec3, device=self.device)
         self._most = wp.zeros(1, dtype=int, device=self.device)
-        self._disp = wp.zeros(1, dtype=float, device=self.device)
+        self._moved = wp.zeros(1, dtype=int, device=self.device)
         self.radius = 0.0
         self.valid = False
         self.builds = 0
@@ -152,9 +156,12 @@ class NeighborList:
     def ensure(self, x: wp.array, support: float) -> None:
         """Make the list cover every pair closer than ``support`` at positions ``x``."""
         if self.valid and support <= self.radius:
-            self._disp.zero_()
-            wp.launch(_max_displacement, self.n, inputs=[x, self.x_ref, self._disp], device=self.device)
-            if support + 2.0 * float(self._disp.numpy()[0]) <= self.radius:
+            limit = 0.5 * (self.radius - support)  # largest displacement the list tolerates
+            self._moved.zero_()
+            wp.launch(
+                _moved_beyond, self.n, inputs=[x, self.x_ref, limit * limit, self._moved], device=self.device
+            )
+            if int(self._moved.numpy()[0]) == 0:
                 return
         self.build(x, support * (1.0 + self.skin))
 
