@@ -1,0 +1,244 @@
+"""Render a written run (HDF5, :mod:`sphwarp.io`) to a movie or PNG frames, in pure NumPy + imageio.
+
+Particles are rasterised as discs onto a fixed camera (the bounding box of the first and last
+frames; 3D is projected onto x-y, far particles drawn first), coloured by a field over a fixed
+range (the 1st-99th percentile over all frames unless given), with a colour bar and a time stamp
+drawn in a tiny built-in bitmap font.  ``.mp4`` needs the ``imageio-ffmpeg`` package, ``.gif`` and
+a folder of PNGs do not.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+from pathlib import Path
+
+import numpy as np
+
+# Viridis at 9 stops (enough for a smooth linear interpolation).
+_VIRIDIS = np.array(
+    [
+        [68, 1, 84],
+        [71, 44, 122],
+        [59, 81, 139],
+        [44, 113, 142],
+        [33, 144, 141],
+        [39, 173, 129],
+        [92, 200, 99],
+        [170, 220, 50],
+        [253, 231, 37],
+    ],
+    dtype=np.float64,
+)
+
+
+def colormap(u: np.ndarray) -> np.ndarray:
+    """Viridis colours (uint8 RGB, shape (..., 3)) of values u in [0, 1] (clipped; NaN -> grey)."""
+    u = np.asarray(u, dtype=np.float64)
+    nan = ~np.isfinite(u)
+    s = np.clip(np.nan_to_num(u), 0.0, 1.0) * (len(_VIRIDIS) - 1)
+    i = np.minimum(s.astype(int), len(_VIRIDIS) - 2)
+    f = (s - i)[..., None]
+    out = (_VIRIDIS[i] * (1.0 - f) + _VIRIDIS[i + 1] * f).round().astype(np.uint8)
+    out[nan] = 128
+    return out
+
+
+# 3x5 bitmap font: each glyph is 5 rows of 3 bits (MSB = left column).
+_FONT = {
+    "0": (7, 5, 5, 5, 7),
+    "1": (2, 6, 2, 2, 7),
+    "2": (7, 1, 7, 4, 7),
+    "3": (7, 1, 7, 1, 7),
+    "4": (5, 5, 7, 1, 1),
+    "5": (7, 4, 7, 1, 7),
+    "6": (7, 4, 7, 5, 7),
+    "7": (7, 1, 1, 1, 1),
+    "8": (7, 5, 7, 5, 7),
+    "9": (7, 5, 7, 1, 7),
+    ".": (0, 0, 0, 0, 2),
+    "-": (0, 0, 7, 0, 0),
+    "+": (0, 2, 7, 2, 0),
+    "=": (0, 7, 0, 7, 0),
+    " ": (0, 0, 0, 0, 0),
+    "t": (2, 7, 2, 2, 3),
+    "e": (0, 7, 7, 4, 7),
+}
+
+
+def draw_text(img: np.ndarray, text: str, x: int, y: int, scale: int = 3, colour=(255, 255, 255)) -> None:
+    """Draw ``text`` (digits, . - + = e t and space) with its top-left corner at pixel (x, y)."""
+    h, w = img.shape[:2]
+    for k, ch in enumerate(text):
+        rows = _FONT.get(ch, _FONT[" "])
+        for r, bits in enumerate(rows):
+            for c in range(3):
+                if bits & (4 >> c):
+                    y0, x0 = y + r * scale, x + (4 * k + c) * scale
+                    if 0 <= y0 and y0 + scale <= h and 0 <= x0 and x0 + scale <= w:
+                        img[y0 : y0 + scale, x0 : x0 + scale] = colour
+
+
+def text_width(text: str, scale: int = 3) -> int:
+    return (4 * len(text) - 1) * scale
+
+
+def _disc(radius: float) -> tuple[np.ndarray, np.ndarray]:
+    r = max(int(np.ceil(radius)), 0)
+    dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
+    keep = dx**2 + dy**2 <= max(radius, 0.5) ** 2
+    return dy[keep], dx[keep]
+
+
+class Camera:
+    """A fixed orthographic view of the box [lo, hi] (x-y) onto a ``width`` x ``height`` plot area."""
+
+    def __init__(self, lo, hi, width: int, height: int, margin: int = 10):
+        lo = np.array(lo, dtype=np.float64)[:2]
+        hi = np.array(hi, dtype=np.float64)[:2]
+        if lo.size == 1:  # 1D: a thin band around y = 0
+            lo, hi = np.array([lo[0], -1.0]), np.array([hi[0], 1.0])
+        span = np.maximum(hi - lo, 1e-12)
+        self.scale = min((width - 2 * margin) / span[0], (height - 2 * margin) / span[1])
+        self.centre = 0.5 * (lo + hi)
+        self.width, self.height = width, height
+
+    def pixels(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        xy = np.zeros((x.shape[0], 2))
+        xy[:, : min(x.shape[1], 2)] = x[:, :2]
+        px = np.round((xy[:, 0] - self.centre[0]) * self.scale + self.width / 2).astype(int)
+        py = np.round(self.height / 2 - (xy[:, 1] - self.centre[1]) * self.scale).astype(int)
+        return px, py
+
+
+def rasterise(
+    x: np.ndarray, colours: np.ndarray, cam: Camera, radius: float, background=(18, 18, 24)
+) -> np.ndarray:
+    """An (H, W, 3) uint8 image with a disc per particle (3D: drawn far to near along z)."""
+    img = np.empty((cam.height, cam.width, 3), dtype=np.uint8)
+    img[:] = background
+    if x.shape[1] == 3:
+        order = np.argsort(x[:, 2])
+        x, colours = x[order], colours[order]
+    px, py = cam.pixels(x)
+    dy, dx = _disc(radius)
+    for oy, ox in zip(dy, dx, strict=True):
+        yy, xx = py + oy, px + ox
+        ok = (yy >= 0) & (yy < cam.height) & (xx >= 0) & (xx < cam.width)
+        img[yy[ok], xx[ok]] = colours[ok]  # later particles overwrite earlier ones
+    return img
+
+
+def _fmt(v: float) -> str:
+    s = f"{v:.3g}"
+    return s.replace("e+0", "e+").replace("e-0", "e-")
+
+
+def colour_bar(img: np.ndarray, lo: float, hi: float, x0: int, width: int = 16, scale: int = 2) -> None:
+    """A vertical colour bar at column x0 with its range written beside it."""
+    h = img.shape[0]
+    top, bottom = 30, h - 30
+    u = np.linspace(1.0, 0.0, bottom - top)
+    img[top:bottom, x0 : x0 + width] = colormap(u)[:, None, :]
+    draw_text(img, _fmt(hi), x0 + width + 6, top, scale)
+    draw_text(img, _fmt(0.5 * (lo + hi)), x0 + width + 6, (top + bottom) // 2 - 2 * scale, scale)
+    draw_text(img, _fmt(lo), x0 + width + 6, bottom - 5 * scale, scale)
+
+
+FIELD_DATASET = {"pressure": "p", "density": "rho", "speed": "v"}
+
+
+def frame_values(f, field: str, k: int) -> np.ndarray:
+    if field == "speed":
+        return np.linalg.norm(f["v"][k], axis=1)
+    return f[FIELD_DATASET[field]][k]
+
+
+def render_file(
+    path: str | os.PathLike,
+    out: str | os.PathLike,
+    field: str = "pressure",
+    fps: float = 10.0,
+    size: int = 640,
+    vrange: tuple[float, float] | None = None,
+    progress=None,
+) -> Path:
+    """Write ``out`` (``.mp4``, ``.gif`` or a folder for PNG frames) from the run file ``path``.
+
+    ``progress(state, fraction)`` is called after each frame (``state.t``, ``state.step_count``).
+    Returns the path written.
+    """
+    import h5py
+    import imageio.v2 as imageio
+
+    if field not in FIELD_DATASET:
+        raise ValueError(f"unknown field {field!r} (expected one of {', '.join(FIELD_DATASET)})")
+    out = Path(out)
+    kind = out.suffix.lower() if out.suffix.lower() in (".mp4", ".gif") else "frames"
+    if kind == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+        raise RuntimeError(
+            "writing .mp4 needs imageio-ffmpeg: pip install imageio-ffmpeg, or write a .gif or a frames/ "
+            "folder"
+        )
+    with h5py.File(path, "r") as f:
+        t, steps = f["t"][()], f["step"][()]
+        nf = len(t)
+        if nf == 0:
+            raise ValueError(f"{path}: the file has no frames")
+        dim = int(f.attrs["dim"])
+        import json
+
+        dp = float(json.loads(f.attrs["config"]).get("dp", 0.0))
+        x0, x1 = f["x"][0], f["x"][-1]
+        lo = np.minimum(x0.min(axis=0), x1.min(axis=0))
+        hi = np.maximum(x0.max(axis=0), x1.max(axis=0))
+        pad = 0.02 * float(np.max(hi - lo)) + dp
+        lo, hi = lo - pad, hi + pad
+        if vrange is None:  # fixed over the movie: percentiles of a sample of frames
+            picks = np.linspace(0, nf - 1, min(nf, 20)).astype(int)
+            sample = np.concatenate([frame_values(f, field, k) for k in picks])
+            sample = sample[np.isfinite(sample)]
+            lo_v, hi_v = np.percentile(sample, [1, 99]) if sample.size else (0.0, 1.0)
+            vrange = (float(lo_v), float(hi_v) if hi_v > lo_v else float(lo_v) + 1e-12)
+        bar_w = 120
+        width, height = size + bar_w, size
+        width += (-width) % 16  # codecs want multiples of 16
+        cam = Camera(lo[: max(dim, 1)], hi[: max(dim, 1)], size, size, margin=10)
+        radius = max(0.5 * dp * cam.scale, 1.0) if dp > 0 else 1.5
+        if dim == 1:
+            radius = max(radius, 2.0)
+        writer = None
+        if kind == "frames":
+            out.mkdir(parents=True, exist_ok=True)
+        elif kind == ".gif":
+            writer = imageio.get_writer(out, mode="I", duration=1000.0 / fps, loop=0)
+        else:
+            writer = imageio.get_writer(out, fps=fps, codec="libx264", quality=8, macro_block_size=16)
+
+        class _State:
+            t = 0.0
+            step_count = 0
+
+        state = _State()
+        try:
+            for k in range(nf):
+                x = f["x"][k]
+                vals = frame_values(f, field, k)
+                cols = colormap((vals - vrange[0]) / (vrange[1] - vrange[0]))
+                plot = rasterise(x, cols, cam, radius)
+                img = np.zeros((height, width, 3), dtype=np.uint8)
+                img[:] = (18, 18, 24)
+                img[:, :size] = plot
+                colour_bar(img, vrange[0], vrange[1], size + 8)
+                draw_text(img, f"t = {t[k]:.4f}", 10, 10, 3)
+                if kind == "frames":
+                    imageio.imwrite(out / f"frame_{k:05d}.png", img)
+                else:
+                    writer.append_data(img)
+                state.t, state.step_count = float(t[k]), int(steps[k])
+                if progress:
+                    progress(state, (k + 1) / nf)
+        finally:
+            if writer is not None:
+                writer.close()
+    return out

@@ -1,0 +1,595 @@
+"""Live browser viewer (viser) of a running simulation, and replay of a written run.
+
+:class:`Viewer` owns a viser server and two background threads:
+
+- the *simulation thread* steps the :class:`~sphwarp.simulation.Simulation` as fast as it can and
+  applies the controls' commands (eps, pause, step, reset) between steps, so a change acts from
+  the next step on; it copies the state out only when the display asks for a new frame;
+- the *display thread* asks for the newest state at most ``fps`` times a second and streams it to
+  every connected browser tab, so the browser's pace never slows the simulation.
+
+Both kernel variants (artificial term on and off) are compiled and loaded before the simulation
+starts, so toggling the term never stalls on a compile.  :class:`ReplayViewer` shows the frames
+of an HDF5 run file (:mod:`sphwarp.io`) with a time slider.  viser is imported here only, lazily:
+``import sphwarp`` does not need it.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .render import colormap
+
+FIELDS = ("pressure", "density", "speed")
+MAX_POINTS = 500_000  # clouds above this are subsampled for display (the simulation is not)
+
+
+def _import_viser():
+    try:
+        import viser
+    except ImportError as e:  # pragma: no cover - viser is a dependency, absent on some GPU hosts
+        raise RuntimeError("the viewer needs viser: pip install viser") from e
+    return viser
+
+
+def field_values(field: str, rho: np.ndarray, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+    if field == "pressure":
+        return p
+    if field == "density":
+        return rho
+    if field == "speed":
+        return np.linalg.norm(v, axis=1)
+    raise ValueError(f"unknown field {field!r} (expected one of {', '.join(FIELDS)})")
+
+
+def _pad3(x: np.ndarray) -> np.ndarray:
+    out = np.zeros((x.shape[0], 3), dtype=np.float32)
+    out[:, : x.shape[1]] = x
+    return out
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.4g}" if math.isfinite(v) else str(v)
+
+
+class _Readout:
+    """Name -> value lines in one HTML block (one message per update; ``data-readout`` names them)."""
+
+    def __init__(self, gui, names):
+        self.values = dict.fromkeys(names, "")
+        self.html = gui.add_html("")
+        self._sent = ""
+
+    def __getitem__(self, name: str) -> str:
+        return self.values[name]
+
+    def __setitem__(self, name: str, value: str) -> None:
+        self.values[name] = value
+
+    def flush(self) -> None:
+        rows = "".join(
+            f'<tr><td style="opacity:0.7;padding-right:1em">{html.escape(k)}</td>'
+            f'<td data-readout="{html.escape(k)}" style="font-family:monospace">{html.escape(v)}</td></tr>'
+            for k, v in self.values.items()
+        )
+        content = f'<table style="font-size:0.85em;margin:0 0.5em">{rows}</table>'
+        if content != self._sent:
+            self._sent = content
+            self.html.content = content
+
+
+class _Display:
+    """The parts shared by the live and the replay viewer: server, camera, cloud, colour controls."""
+
+    def __init__(self, dim: int, extent_lo, extent_hi, dp: float, host: str, port: int, title: str):
+        viser = _import_viser()
+        self.dim = dim
+        self.dp = float(dp)
+        self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
+        self.host = host
+        self._cloud = None
+        self._lock = threading.Lock()
+        self._colorbar_html = ""
+        self._range = (0.0, 1.0)
+        self._setup_camera(np.asarray(extent_lo, float), np.asarray(extent_hi, float))
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    @property
+    def url(self) -> str:
+        host = "localhost" if self.host in ("0.0.0.0", "::") else self.host
+        return f"http://{host}:{self.port}/"
+
+    def _setup_camera(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        lo3, hi3 = np.zeros(3), np.zeros(3)
+        lo3[: lo.size], hi3[: hi.size] = lo, hi
+        centre = 0.5 * (lo3 + hi3)
+        half = max(0.5 * float(np.max(hi3 - lo3)), 1e-6)
+        cam = self.server.initial_camera
+        if self.dim < 3:  # top-down onto the x-y plane (1D: the x axis), +y up on screen
+            self.server.scene.set_up_direction("+y")
+            dist = 1.15 * half / math.tan(math.radians(37.5))
+            cam.look_at = tuple(centre)
+            cam.position = (centre[0], centre[1], centre[2] + dist)
+            cam.up = (0.0, 1.0, 0.0)
+        else:
+            dist = 2.2 * half / math.tan(math.radians(37.5))
+            cam.look_at = tuple(centre)
+            cam.position = tuple(centre + dist * np.array([0.6, -0.8, 0.5]) / np.linalg.norm([0.6, 0.8, 0.5]))
+        cam.near = dist * 1e-3
+        cam.far = dist * 20.0
+
+    def _add_colour_controls(self, gui) -> None:
+        self.field = gui.add_dropdown("colour by", FIELDS, initial_value="pressure")
+        self.auto_range = gui.add_checkbox("auto range", True)
+        self.range_min = gui.add_number("range min", 0.0, step=1e-6)
+        self.range_max = gui.add_number("range max", 1.0, step=1e-6)
+        self.colorbar = gui.add_html("")
+        self.point_size = gui.add_slider("point size (dp)", 0.1, 3.0, 0.05, 0.9)
+
+        @self.auto_range.on_update
+        def _(_e):
+            if not self.auto_range.value:  # freeze the current range in the boxes
+                self.range_min.value, self.range_max.value = self._range
+            self.refresh()
+
+        for h in (self.field, self.range_min, self.range_max, self.point_size):
+            h.on_update(lambda _e: self.refresh())
+
+    def refresh(self) -> None:  # redraw with the current settings; overridden
+        pass
+
+    def colours(self, values: np.ndarray) -> np.ndarray:
+        """uint8 RGB per particle with the chosen range; updates the colour bar."""
+        if self.auto_range.value:
+            finite = values[np.isfinite(values)]
+            lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+        else:
+            lo, hi = float(self.range_min.value), float(self.range_max.value)
+        if hi <= lo:
+            hi = lo + max(abs(lo) * 1e-6, 1e-12)
+        self._range = (lo, hi)
+        self._update_colorbar(lo, hi)
+        return colormap((values - lo) / (hi - lo))
+
+    def _update_colorbar(self, lo: float, hi: float) -> None:
+        stops = ", ".join(
+            f"rgb({r},{g},{b}) {100 * k / 8:.0f}%"
+            for k, (r, g, b) in enumerate(colormap(np.linspace(0, 1, 9)))
+        )
+        html = (
+            f'<div style="font-size:0.8em;padding:0 0.5em"><div>{self.field.value}</div>'
+            f'<div style="height:12px;border-radius:3px;background:linear-gradient(to right, {stops})"></div>'
+            f'<div style="display:flex;justify-content:space-between"><span>{_fmt(lo)}</span>'
+            f"<span>{_fmt(0.5 * (lo + hi))}</span><span>{_fmt(hi)}</span></div></div>"
+        )
+        if html != self._colorbar_html:
+            self._colorbar_html = html
+            self.colorbar.content = html
+
+    def show(self, x: np.ndarray, colours: np.ndarray) -> None:
+        """Stream positions (N, D) and colours to every tab (one atomic update)."""
+        pts = _pad3(x)
+        if pts.shape[0] > MAX_POINTS:
+            keep = slice(None, None, int(math.ceil(pts.shape[0] / MAX_POINTS)))
+            pts, colours = pts[keep], colours[keep]
+        size = 0.5 * float(self.point_size.value) * self.dp  # viser draws about twice point_size
+        with self._lock, self.server.atomic():
+            if self._cloud is None or self._cloud.points.shape != pts.shape:
+                if self._cloud is not None:
+                    self._cloud.remove()
+                self._cloud = self.server.scene.add_point_cloud(
+                    "/particles",
+                    pts,
+                    colours,
+                    point_size=size,
+                    point_shape="circle",
+                    precision="float32",
+                    point_shading="flat",
+                )
+            else:
+                self._cloud.points = pts
+                self._cloud.colors = colours
+                if self._cloud.point_size != size:
+                    self._cloud.point_size = size
+
+    def stop_server(self) -> None:
+        self.server.stop()
+
+
+class Viewer(_Display):
+    """A live viewer of ``sim``; call :meth:`start`, then :meth:`wait` (Ctrl-C) or :meth:`stop`.
+
+    ``writer`` (an :class:`~sphwarp.io.HDF5Writer`) gets a frame every ``every`` steps and is
+    closed by :meth:`stop`.  ``pause_at_step`` / ``pause_at_t`` pause the run there (play goes on).
+    """
+
+    def __init__(
+        self,
+        sim,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        writer=None,
+        every: int = 50,
+        playing: bool = True,
+        pause_at_step: int | None = None,
+        pause_at_t: float | None = None,
+        fps: float = 20.0,
+    ):
+        self.sim = sim
+        self.writer = writer
+        self.every = every
+        self.fps = min(float(fps), 20.0)
+        self.pause_at_step = pause_at_step
+        self.pause_at_t = pause_at_t
+        self.eps_on_value = float(sim.eps) if sim.eps > 0 else 0.2
+        self.precompile()
+        x0 = sim.initial.x
+        pad = 2.0 * sim.config.dp
+        super().__init__(
+            sim.dim, x0.min(axis=0) - pad, x0.max(axis=0) + pad, sim.config.dp, host, port, "sphwarp"
+        )
+        self.playing = playing
+        self._commands: queue.Queue[Callable[[], None]] = queue.Queue()
+        self._wake = threading.Condition()
+        self._want = threading.Event()
+        self._stop = threading.Event()
+        self._snapshot: dict | None = None
+        self._snap_ready = threading.Event()
+        self._dirty = threading.Event()
+        self.error: str | None = None
+        self.steps_per_s = 0.0
+        self._f05 = (float("nan"), -1.0)  # value, time computed
+        self._build_gui()
+        self._threads: list[threading.Thread] = []
+
+    # -- set-up ----------------------------------------------------------------------------------
+    def precompile(self) -> None:
+        """Compile and load the pair-loop kernels with the artificial term on and off."""
+        import warp as wp
+
+        from .rhs import fluid_rhs_kernel
+        from .simulation import features_for
+
+        for eps in (0.0, 1.0):
+            kernel = fluid_rhs_kernel(features_for(self.sim.config, eps))
+            wp.load_module(kernel.module, device=self.sim.device)
+
+    def _build_gui(self) -> None:
+        gui = self.server.gui
+        sim = self.sim
+        c = sim.config
+        gui.add_markdown(f"**{c.scene}** — {sim.n} particles, {sim.dim}D, {sim.device}")
+        with gui.add_folder("run"):
+            self.play_button = gui.add_button("Pause" if self.playing else "Play")
+            self.step_button = gui.add_button("Step")
+            self.reset_button = gui.add_button("Reset")
+        with gui.add_folder("artificial pressure"):
+            self.term = gui.add_checkbox("artificial term", sim.eps > 0)
+            self.eps_slider = gui.add_slider("eps", 0.0, 1.0, 0.01, min(self.eps_on_value, 1.0))
+            self.eps_number = gui.add_number("eps (exact)", self.eps_on_value, min=0.0, step=1e-4)
+        with gui.add_folder("colour"):
+            self._add_colour_controls(gui)
+        with gui.add_folder("readout"):
+            self.readout = _Readout(gui, ("t", "step", "steps/s", "N", "max |v|", "f05"))
+        self.readout["N"] = str(sim.n)
+
+        @self.play_button.on_click
+        def _(_e):
+            self.set_playing(not self.playing)
+
+        @self.step_button.on_click
+        def _(_e):
+            self.step_once()
+
+        @self.reset_button.on_click
+        def _(_e):
+            self.reset()
+
+        @self.term.on_update
+        def _(_e):
+            self._apply_eps()
+
+        self._slider_pushed: float | None = None  # a value the exact box pushed to the slider
+
+        @self.eps_slider.on_update
+        def _(_e):
+            v = float(self.eps_slider.value)
+            if self._slider_pushed is not None and abs(v - self._slider_pushed) < 1e-9:
+                self._slider_pushed = None  # the box's own echo: keep the box's exact digits
+                return
+            self.eps_number.value = v  # slider -> box, which applies it
+
+        @self.eps_number.on_update
+        def _(_e):
+            v = float(self.eps_number.value)
+            if not (math.isfinite(v) and v >= 0.0):
+                return
+            s = min(max(round(v, 2), 0.0), 1.0)
+            if abs(s - float(self.eps_slider.value)) > 1e-9:
+                self._slider_pushed = s
+                self.eps_slider.value = s
+            self._apply_eps()
+
+    # -- commands (run on the simulation thread, between steps) ----------------------------------
+    def _command(self, fn: Callable[[], None]) -> None:
+        self._commands.put(fn)
+        with self._wake:
+            self._wake.notify_all()
+
+    def _apply_eps(self) -> None:
+        self.eps_on_value = float(self.eps_number.value)
+        eps = self.eps_on_value if self.term.value else 0.0
+        self._command(lambda: self.sim.set_eps(eps))
+
+    def set_playing(self, playing: bool) -> None:
+        self.playing = playing
+        self.play_button.label = "Pause" if playing else "Play"
+        with self._wake:
+            self._wake.notify_all()
+
+    def step_once(self) -> None:
+        """Pause, then advance exactly one step."""
+        self.set_playing(False)
+        self._command(self._advance)
+
+    def reset(self) -> None:
+        """Back to t = 0 and the initial positions (paused state is kept)."""
+
+        def do():
+            self.sim.reset()
+            self.error = None
+            self._dirty.set()
+
+        self._command(do)
+
+    # -- threads ---------------------------------------------------------------------------------
+    def start(self) -> Viewer:
+        if self.writer is not None and self.writer.frames == 0:
+            self.writer.write()
+        for name, target in (("sphwarp-sim", self._sim_loop), ("sphwarp-display", self._display_loop)):
+            th = threading.Thread(target=target, name=name, daemon=True)
+            th.start()
+            self._threads.append(th)
+        return self
+
+    def _advance(self) -> None:
+        sim = self.sim
+        sim.step(1)
+        if self.writer is not None and self.every and sim.step_count % self.every == 0:
+            self.writer.write()
+        if not np.isfinite(sim.t):
+            raise RuntimeError("t is not finite")
+
+    def _sim_loop(self) -> None:
+        sim = self.sim
+        t_rate, s_rate = time.perf_counter(), sim.step_count
+        while not self._stop.is_set():
+            try:
+                while True:
+                    try:
+                        self._commands.get_nowait()()
+                    except queue.Empty:
+                        break
+                if self.playing and self.error is None:
+                    self._advance()
+                    if (self.pause_at_step is not None and sim.step_count >= self.pause_at_step) or (
+                        self.pause_at_t is not None and sim.t >= self.pause_at_t - 1e-9 * max(1.0, sim.t)
+                    ):
+                        self.pause_at_step = self.pause_at_t = None
+                        self.set_playing(False)
+                else:
+                    with self._wake:
+                        if self._commands.empty() and not self._want.is_set() and not self._stop.is_set():
+                            self._wake.wait(0.05)
+                if self._want.is_set():
+                    self._want.clear()
+                    self._take_snapshot()
+            except Exception as e:  # a failed step pauses the viewer and is shown; the server lives on
+                self.error = f"{type(e).__name__}: {e}"
+                self.playing = False
+                self._take_snapshot()
+            now = time.perf_counter()
+            if now - t_rate >= 0.5:
+                self.steps_per_s = (sim.step_count - s_rate) / (now - t_rate)
+                t_rate, s_rate = now, sim.step_count
+
+    def _take_snapshot(self) -> None:
+        sim = self.sim
+        x = sim.positions()
+        v = sim.velocities()
+        snap = {
+            "x": x,
+            "v": v,
+            "rho": sim.densities(),
+            "p": sim.pressures(),
+            "t": sim.t,
+            "step": sim.step_count,
+            "dp": sim.dp,
+        }
+        if not np.all(np.isfinite(x)):
+            self.error = f"non-finite positions at step {sim.step_count}"
+            self.playing = False
+        self._snapshot = snap
+        self._snap_ready.set()
+
+    def _display_loop(self) -> None:
+        from .analysis.metrics import clumping
+
+        last_step = None
+        while not self._stop.is_set():
+            t0 = time.perf_counter()
+            self._snap_ready.clear()
+            self._want.set()
+            with self._wake:
+                self._wake.notify_all()
+            self._snap_ready.wait(0.5)
+            snap = self._snapshot
+            if snap is not None and (snap["step"] != last_step or self._dirty.is_set()):
+                self._dirty.clear()
+                last_step = snap["step"]
+                try:
+                    self._draw(snap)
+                    speed = float(np.linalg.norm(snap["v"], axis=1).max())
+                    now = time.perf_counter()
+                    if self.dim >= 2 and sim_n_ok(snap) and now - self._f05[1] > 0.25:
+                        self._f05 = (clumping(snap["x"], snap["dp"])["f05"], now)
+                    r = self.readout
+                    r["t"] = f"{snap['t']:.6g}"
+                    r["step"] = str(snap["step"])
+                    r["max |v|"] = _fmt(speed)
+                    r["f05"] = f"{self._f05[0]:.4f}" if self.dim >= 2 else "n/a (1D)"
+                except Exception as e:  # the display must not die with a browser glitch
+                    self.error = f"display: {type(e).__name__}: {e}"
+            rate = "error: " + self.error if self.error else f"{self.steps_per_s:.0f}"
+            if not self.playing and not self.error:
+                rate = "paused"
+            self.readout["steps/s"] = rate
+            self.readout.flush()
+            time.sleep(max(0.0, 1.0 / self.fps - (time.perf_counter() - t0)))
+
+    def _draw(self, snap: dict) -> None:
+        values = field_values(self.field.value, snap["rho"], snap["p"], snap["v"])
+        self.show(snap["x"], self.colours(values))
+
+    def refresh(self) -> None:
+        self._dirty.set()
+
+    # -- life cycle ------------------------------------------------------------------------------
+    def wait(self) -> None:
+        """Block until Ctrl-C (KeyboardInterrupt propagates after :meth:`stop`)."""
+        try:
+            while not self._stop.is_set():
+                time.sleep(0.2)
+        finally:
+            self.stop()
+
+    def stop(self) -> Path | None:
+        """Stop both threads and the server; close the writer (last state written). Idempotent."""
+        first = not self._stop.is_set()
+        self._stop.set()
+        with self._wake:
+            self._wake.notify_all()
+        for th in self._threads:
+            th.join(timeout=10.0)
+        if first:
+            self.closed_path = None
+            if self.writer is not None:
+                self.writer.write()
+                self.closed_path = self.writer.close(complete=False, interrupted=True)
+            self.stop_server()
+        return self.closed_path
+
+
+def sim_n_ok(snap: dict) -> bool:
+    return snap["x"].shape[0] <= 400_000  # the host-side nearest-neighbour metric beyond is too slow
+
+
+class ReplayViewer(_Display):
+    """Replay an HDF5 run file (:mod:`sphwarp.io`) with a frame slider and play/pause."""
+
+    def __init__(self, path: str | Path, host: str = "127.0.0.1", port: int = 8080, fps: float = 10.0):
+        import h5py
+
+        self.path = Path(path)
+        self.f = h5py.File(self.path, "r")
+        f = self.f
+        self.t = f["t"][()]
+        self.steps = f["step"][()]
+        self.frames = len(self.t)
+        if self.frames == 0:
+            raise ValueError(f"{self.path}: the file has no frames")
+        dim = int(f.attrs["dim"])
+        import json
+
+        config = json.loads(f.attrs["config"])
+        x = f["x"]
+        lo = np.min([x[0].min(axis=0), x[-1].min(axis=0)], axis=0)
+        hi = np.max([x[0].max(axis=0), x[-1].max(axis=0)], axis=0)
+        dp = float(config.get("dp", 1.0))
+        super().__init__(dim, lo - 2 * dp, hi + 2 * dp, dp, host, port, f"sphwarp replay {self.path.name}")
+        self.playing = False
+        self.fps = fps
+        self.shown: list[int] = []  # frame indices in the order they were shown
+        self.current = -1
+        self._stop = threading.Event()
+        gui = self.server.gui
+        gui.add_markdown(f"**replay** {self.path.name} — {int(f.attrs['n'])} particles, {self.frames} frames")
+        self.play_button = gui.add_button("Play")
+        self.slider = gui.add_slider("frame", 0, max(self.frames - 1, 0), 1, 0)
+        self.fps_slider = gui.add_slider("frames/s", 1, 30, 1, int(fps))
+        with gui.add_folder("colour"):
+            self._add_colour_controls(gui)
+        with gui.add_folder("readout"):
+            self.readout = _Readout(gui, ("t", "step", "frame"))
+
+        @self.play_button.on_click
+        def _(_e):
+            self.playing = not self.playing
+            if self.playing and self.slider.value >= self.frames - 1:
+                self.slider.value = 0
+            self.play_button.label = "Pause" if self.playing else "Play"
+
+        @self.slider.on_update
+        def _(_e):
+            self.refresh()
+
+        self._thread = threading.Thread(target=self._play_loop, name="sphwarp-replay", daemon=True)
+
+    def start(self) -> ReplayViewer:
+        self.refresh()
+        self._thread.start()
+        return self
+
+    def refresh(self) -> None:
+        k = int(self.slider.value)
+        with self._lock:
+            f = self.f
+            x, v, rho, p = f["x"][k], f["v"][k], f["rho"][k], f["p"][k]
+        values = field_values(self.field.value, rho, p, v)
+        self.show(x, self.colours(values))
+        if k != self.current:
+            self.current = k
+            self.shown.append(k)
+        self.readout["t"] = f"{self.t[k]:.6g}"
+        self.readout["step"] = str(int(self.steps[k]))
+        self.readout["frame"] = f"{k} / {self.frames - 1}"
+        self.readout.flush()
+
+    def _play_loop(self) -> None:
+        while not self._stop.is_set():
+            time.sleep(1.0 / max(float(self.fps_slider.value), 1.0))
+            if self.playing:
+                k = int(self.slider.value)
+                if k >= self.frames - 1:
+                    self.playing = False
+                    self.play_button.label = "Play"
+                else:
+                    self.slider.value = k + 1  # fires refresh
+
+    def wait(self) -> None:
+        try:
+            while not self._stop.is_set():
+                time.sleep(0.2)
+        finally:
+            self.stop()
+
+    def stop(self) -> None:
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        self.stop_server()
+        with self._lock:
+            self.f.close()

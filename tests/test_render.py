@@ -1,0 +1,81 @@
+"""`sphwarp render`: GIF and PNG frames from a run file, fixed camera and range, a time stamp per frame."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+
+from sphwarp import Simulation
+from sphwarp.cli import main
+from sphwarp.io import HDF5Writer
+from sphwarp.render import colormap, draw_text, text_width
+
+
+@pytest.fixture(scope="module")
+def run_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("render") / "disk.h5"
+    sim = Simulation.from_scene("disk", device="cpu")
+    with HDF5Writer(path, sim) as w:
+        sim.run(steps=40, every=10, callback=w.write)
+    return path
+
+
+def test_colormap_and_font():
+    c = colormap(np.array([0.0, 0.5, 1.0, -1.0, 2.0, np.nan]))
+    assert c.dtype == np.uint8 and c.shape == (6, 3)
+    np.testing.assert_array_equal(c[3], c[0])  # clipped
+    np.testing.assert_array_equal(c[4], c[2])
+    np.testing.assert_array_equal(c[5], [128, 128, 128])
+    img = np.zeros((20, 60, 3), dtype=np.uint8)
+    draw_text(img, "t = 1.5", 1, 1, scale=2)
+    assert img.any() and text_width("t = 1.5", 2) < 60
+    cols = np.nonzero(img.any(axis=(0, 2)))[0]
+    assert cols.max() < 1 + text_width("t = 1.5", 2)
+
+
+def test_frames_folder(run_file, tmp_path, capsys):
+    out = tmp_path / "frames"
+    assert main(["render", str(run_file), "--out", str(out), "--field", "density", "--size", "320"]) == 0
+    files = sorted(out.glob("frame_*.png"))
+    assert len(files) == 5
+    imgs = [imageio.imread(f) for f in files]
+    assert all(im.shape == imgs[0].shape for im in imgs) and imgs[0].shape[0] == 320
+    for im in imgs:
+        assert len(np.unique(im.reshape(-1, 3), axis=0)) > 10  # particles in colour, not one colour
+    stamp = [im[:30, :200] for im in imgs]  # the time stamp differs from frame to frame
+    assert all(not np.array_equal(a, b) for a, b in zip(stamp[:-1], stamp[1:], strict=True))
+    bar = [im[40:-40, 328:344] for im in imgs]  # the colour bar is the same: fixed range
+    assert all(np.array_equal(bar[0], b) for b in bar)
+
+
+def test_gif(run_file, tmp_path):
+    out = tmp_path / "m.gif"
+    assert main(["render", str(run_file), "--out", str(out), "--field", "speed", "--fps", "5"]) == 0
+    frames = imageio.mimread(out)
+    assert len(frames) == 5
+
+
+def test_mp4_or_clear_error(run_file, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "m.mp4"
+    if importlib.util.find_spec("imageio_ffmpeg") is not None:
+        assert main(["render", str(run_file), "--out", str(out)]) == 0
+        assert out.stat().st_size > 0
+        import sphwarp.render as r
+
+        real = importlib.util.find_spec
+        monkeypatch.setattr(
+            r.importlib.util, "find_spec", lambda n, *a: None if n == "imageio_ffmpeg" else real(n, *a)
+        )
+        out = tmp_path / "m2.mp4"
+    assert main(["render", str(run_file), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "imageio-ffmpeg" in err[0] and ".gif" in err[0]
+    assert not out.exists()
+
+
+def test_bad_inputs(tmp_path, capsys):
+    assert main(["render", str(tmp_path / "none.h5"), "--out", str(tmp_path / "m.gif")]) == 2
+    assert "does not exist" in capsys.readouterr().err

@@ -1,0 +1,325 @@
+"""The live viewer and the replay in a real headless Chromium (Debian's, driven by Python playwright).
+
+No mocked browser or server: the tests start :class:`sphwarp.viewer.Viewer` on a free port, open
+it in Chromium, work the controls by their labels and assert on the running Simulation object.
+Skipped (with the reason) only where /usr/bin/chromium or playwright is missing; CI installs both.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sphwarp import Simulation
+from sphwarp.analysis.metrics import clumping
+
+CHROMIUM = os.environ.get("SPHWARP_CHROMIUM", "/usr/bin/chromium")
+ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--enable-unsafe-swiftshader",
+]
+
+try:
+    from playwright.sync_api import sync_playwright
+except ImportError:  # pragma: no cover
+    sync_playwright = None
+
+needs_browser = pytest.mark.skipif(
+    sync_playwright is None or not (os.path.exists(CHROMIUM) or shutil.which(CHROMIUM)),
+    reason=f"browser tests need the playwright package and Chromium at {CHROMIUM} "
+    "(apt-get install -y chromium; pip install -e .[dev])",
+)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+        yield b
+        b.close()
+
+
+def wait_for(cond, timeout=20.0, what="condition"):
+    end = time.perf_counter() + timeout
+    while time.perf_counter() < end:
+        v = cond()
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+
+
+def readout(page, name: str) -> str:
+    """A value of the viewer's readout table (its cells carry ``data-readout=NAME``)."""
+    cell = page.locator(f'[data-readout="{name}"]')
+    return cell.inner_text() if cell.count() else ""
+
+
+def control(page, label: str):
+    """The element a viser control's ``<label for=ID>`` names (an input, or a slider's root)."""
+    target = page.locator("label", has=page.get_by_text(label, exact=True)).first.get_attribute("for")
+    return page.locator(f'[id="{target}"]')
+
+
+def open_page(browser, url: str):
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page.goto(url)
+    page.locator("canvas").first.wait_for(timeout=20_000)
+    return page
+
+
+def close_toast(page) -> None:
+    """viser's "Software WebGL rendering detected" notice covers part of the canvas."""
+    try:
+        page.get_by_text("Software WebGL rendering detected").wait_for(timeout=3000)
+        page.locator(".mantine-Notification-closeButton, button.mantine-CloseButton-root").first.click()
+    except Exception:
+        pass
+
+
+def canvas_colours(page) -> int:
+    """Distinct colours in a screenshot of the 3D view (left of the control panel)."""
+    img = page.screenshot(clip={"x": 0, "y": 0, "width": 900, "height": 800})
+    import io
+
+    import imageio.v2 as imageio
+
+    a = imageio.imread(io.BytesIO(img))[..., :3].reshape(-1, 3)
+    return len(np.unique(a[:: max(1, len(a) // 200_000)], axis=0))
+
+
+@pytest.fixture
+def viewer_of(device):
+    """``viewer_of(scene, overrides, **viewer_kwargs)``: a started Viewer on a free port (stopped after)."""
+    from sphwarp.viewer import Viewer
+
+    made = []
+
+    def make(scene="disk", overrides=None, **kw):
+        sim = Simulation.from_scene(scene, overrides or {}, device=device)
+        v = Viewer(sim, port=0, **kw).start()
+        made.append(v)
+        return v
+
+    yield make
+    for v in made:
+        v.stop()
+
+
+def test_viewer_cost_without_browser(viewer_of, report, make_sim):
+    """steps/s of the disk bare and inside the viewer with no browser (the display thread runs);
+    first in the file, before Chromium starts; best of two of each."""
+    bare = make_sim("disk")
+    bare.step(20)
+    bare_rate = 0.0
+    for _ in range(2):
+        t0 = time.perf_counter()
+        bare.step(300)
+        bare_rate = max(bare_rate, 300 / (time.perf_counter() - t0))
+    v = viewer_of("disk", playing=False)
+    rate = 0.0
+    for _ in range(2):
+        start = v.sim.step_count
+        v.pause_at_step = start + 320
+        v.set_playing(True)
+        wait_for(lambda start=start: v.sim.step_count >= start + 20, what="warm-up")
+        s0, t0 = v.sim.step_count, time.perf_counter()
+        wait_for(lambda: not v.playing, timeout=60, what="300 steps")
+        rate = max(rate, (v.sim.step_count - s0) / (time.perf_counter() - t0))
+    report["disk steps/s bare"] = bare_rate
+    report["disk steps/s in viewer, no browser"] = rate
+    assert rate > 0.5 * bare_rate  # loose: this 2-core machine is shared (+-20 %); the report has the numbers
+
+
+@needs_browser
+def test_page_loads_particles_drawn_t_advances_tabs(browser, viewer_of, report):
+    v = viewer_of("disk", playing=True)
+    t0 = time.perf_counter()
+    page = open_page(browser, v.url)
+    wait_for(lambda: canvas_colours(page) > 20, what="particles drawn on the canvas")
+    report["viewer page load to first frame (s)"] = time.perf_counter() - t0
+    close_toast(page)
+    assert canvas_colours(page) > 20  # particles in the colour map over the background
+    t1 = float(wait_for(lambda: readout(page, "t"), what="readout t"))
+    time.sleep(0.6)
+    wait_for(lambda: float(readout(page, "t")) > t1, what="t advancing in the readout")
+    assert readout(page, "N") == str(v.sim.n)
+    assert float(wait_for(lambda: readout(page, "steps/s").replace("paused", ""), what="rate")) > 0
+    # a second tab sees the same run; closing both leaves the simulation running
+    page2 = open_page(browser, v.url)
+    wait_for(lambda: readout(page2, "t") and float(readout(page2, "t")) > t1, what="t in the second tab")
+    page.close()
+    page2.close()
+    s = v.sim.step_count
+    wait_for(lambda: v.sim.step_count > s + 20, what="the run going on with no tab open")
+    assert v.error is None
+
+
+@needs_browser
+def test_pause_step_reset(browser, viewer_of):
+    v = viewer_of("disk", playing=True)
+    sim = v.sim
+    page = open_page(browser, v.url)
+    close_toast(page)
+    wait_for(lambda: sim.step_count > 10, what="running")
+    page.get_by_role("button", name="Pause").click()
+    wait_for(lambda: not v.playing, what="paused")
+    time.sleep(0.2)
+    s, t = sim.step_count, sim.t
+    time.sleep(0.5)
+    assert (sim.step_count, sim.t) == (s, t)
+    wait_for(lambda: readout(page, "step") == str(s), what="readout showing the paused step")
+    shown_t = readout(page, "t")
+    time.sleep(0.4)
+    assert readout(page, "t") == shown_t  # t stops in the page too
+    page.get_by_role("button", name="Step").click()
+    wait_for(lambda: sim.step_count == s + 1, what="one step")
+    time.sleep(0.5)
+    assert sim.step_count == s + 1 and sim.t == pytest.approx(t + sim.config.dt)
+    wait_for(lambda: readout(page, "step") == str(s + 1), what="readout after a step")
+    page.get_by_role("button", name="Reset").click()
+    wait_for(lambda: sim.step_count == 0, what="reset")
+    assert sim.t == 0.0
+    np.testing.assert_allclose(sim.positions(), sim.initial.x, atol=1e-7)
+    wait_for(lambda: readout(page, "t") == "0" and readout(page, "step") == "0", what="readout after reset")
+    assert not v.playing
+    page.get_by_role("button", name="Play").click()
+    wait_for(lambda: sim.step_count > 5, what="playing again")
+    page.close()
+
+
+@needs_browser
+def test_eps_controls_change_simulation_and_physics(browser, viewer_of, report):
+    """Disk at rho_init = 0.98: with the term on (eps 0.2) f05 stays <= 0.01 to t = 1.04; turned off
+    from the browser it reaches f05 >= 0.15 by then."""
+    v = viewer_of("disk", {"eps": 0.2}, playing=False, pause_at_step=1000)
+    sim = v.sim
+    page = open_page(browser, v.url)
+    close_toast(page)
+    box = page.get_by_label("eps (exact)", exact=True)
+    box.fill("0.3571")
+    box.press("Enter")
+    wait_for(lambda: sim.eps == pytest.approx(0.3571), what="eps from the number box in the simulation")
+    control(page, "eps").get_by_role("slider").focus()  # the slider (now at 0.36)
+    page.keyboard.press("ArrowLeft")
+    wait_for(lambda: sim.eps == pytest.approx(0.35), what="eps from the slider in the simulation")
+    box.fill("0.2")
+    box.press("Enter")
+    wait_for(lambda: sim.eps == pytest.approx(0.2), what="eps back to 0.2")
+    t0 = time.perf_counter()
+    page.get_by_role("button", name="Play").click()
+    wait_for(lambda: sim.step_count >= 1000 and not v.playing, timeout=60, what="1000 steps, term on")
+    report["viewer disk steps/s (browser attached)"] = 1000 / (time.perf_counter() - t0)
+    assert sim.t == pytest.approx(1.04, abs=1e-6)
+    f05_on = clumping(sim.positions(), sim.config.dp)["f05"]
+    report["viewer disk eps=0.2 f05 t=1.04"] = f05_on
+    assert f05_on <= 0.01
+    wait_for(lambda: readout(page, "step") == "1000", what="step 1000 shown")
+    assert float(readout(page, "f05")) <= 0.01
+
+    page.get_by_role("button", name="Reset").click()
+    wait_for(lambda: sim.step_count == 0, what="reset")
+    page.get_by_role("checkbox", name="artificial term").uncheck()
+    wait_for(lambda: sim.eps == 0.0, what="term off in the simulation")
+    assert not sim.features.artificial_pressure  # the kernel variant without the term
+    v.pause_at_step = 1000
+    page.get_by_role("button", name="Play").click()
+    wait_for(lambda: sim.step_count >= 1000 and not v.playing, timeout=60, what="1000 steps, term off")
+    f05_off = clumping(sim.positions(), sim.config.dp)["f05"]
+    report["viewer disk eps=0 f05 t=1.04"] = f05_off
+    assert f05_off >= 0.15
+    wait_for(lambda: float(readout(page, "f05")) >= 0.15, what="clumping shown in the readout")
+    # back on: the slider value is kept and applied again
+    page.get_by_role("checkbox", name="artificial term").check()
+    wait_for(lambda: sim.eps == pytest.approx(0.2), what="term on again")
+    page.close()
+
+
+def test_sigint_leaves_valid_file(tmp_path):
+    """`sphwarp run disk --view --out F` then Ctrl-C: exit 130 and a readable file."""
+    from sphwarp.io import read_run
+
+    out = tmp_path / "v.h5"
+    cmd = [sys.executable, "-m", "sphwarp", "run", "disk", "--view", "--port", "0", "--out", str(out)]
+    cmd += ["--every", "20", "--device", "cpu"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        lines = []
+        end = time.perf_counter() + 60
+        while time.perf_counter() < end and not (lines and lines[-1].startswith("sphwarp viewer:")):
+            lines.append(proc.stdout.readline())
+            assert lines[-1], "".join(lines)  # the process ended early
+        assert "http://127.0.0.1:" in lines[-1], "".join(lines)
+        time.sleep(2.0)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "wrote" in err
+    run = read_run(out)
+    assert len(run["t"]) >= 2 and run["x"].shape[1:] == (1976, 2)
+    assert np.all(np.diff(run["step"]) > 0)
+    assert not Path(str(out) + ".part").exists()
+
+
+@needs_browser
+def test_replay_shows_frames_in_order(browser, tmp_path, device):
+    from sphwarp.io import HDF5Writer
+    from sphwarp.viewer import ReplayViewer
+
+    sim = Simulation.from_scene("disk", device=device)
+    path = tmp_path / "r.h5"
+    with HDF5Writer(path, sim) as w:
+        sim.run(steps=60, every=10, callback=w.write)
+    from sphwarp.io import read_run
+
+    run = read_run(path)
+    t_file = run["t"]
+    assert len(t_file) == 7
+    v = ReplayViewer(path, port=0, fps=8).start()
+    try:
+        page = open_page(browser, v.url)
+        close_toast(page)
+        wait_for(lambda: readout(page, "frame") == "0 / 6", what="first frame")
+        assert float(readout(page, "t")) == pytest.approx(t_file[0], abs=1e-6)
+        # the slider by keyboard: one frame per ArrowRight
+        control(page, "frame").get_by_role("slider").focus()
+        for k in (1, 2):
+            page.keyboard.press("ArrowRight")
+            wait_for(lambda k=k: readout(page, "frame") == f"{k} / 6", what=f"frame {k}")
+            assert float(readout(page, "t")) == pytest.approx(t_file[k], rel=1e-5)
+            np.testing.assert_array_equal(v._cloud.points[:, :2], run["x"][k])
+        # play: every later frame shown, in order, to the last
+        seen = []
+        page.get_by_role("button", name="Play").click()
+
+        def done():
+            f = readout(page, "frame")
+            if not seen or seen[-1] != f:
+                seen.append(f)
+            return f == "6 / 6"
+
+        wait_for(done, what="playing to the last frame")
+        idx = [int(s.split("/")[0]) for s in seen]
+        assert idx == sorted(idx) and idx[-1] == 6
+        assert v.shown == list(range(7))  # the server sent each frame once, in order
+        assert float(readout(page, "t")) == pytest.approx(t_file[-1], rel=1e-5)
+        page.close()
+    finally:
+        v.stop()
