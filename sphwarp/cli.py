@@ -12,6 +12,7 @@ import math
 import sys
 from pathlib import Path
 
+from .argtypes import port, positive_float, positive_int
 from .config import ConfigError, builtin_scenes, load_scene, parse_override
 
 
@@ -24,44 +25,14 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return v
-
-
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return v
-
-
 def _device(text: str) -> str:
     if text == "cpu" or (text.startswith("cuda:") and text[5:].isdigit()) or text == "cuda":
         return "cuda:0" if text == "cuda" else text
     raise argparse.ArgumentTypeError(f"expected cpu or cuda:N, got {text!r}")
 
 
-def _port(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = -1
-    if not 0 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"expected a port number 0-65535 (0: any free port), got {text!r}")
-    return v
-
-
 def _view_options(sp) -> None:
-    sp.add_argument("--port", type=_port, default=8080, help="viewer port (default 8080; 0: any free)")
+    sp.add_argument("--port", type=port, default=8080, help="viewer port (default 8080; 0: any free)")
     sp.add_argument("--host", default="127.0.0.1", help="viewer address (default 127.0.0.1; 0.0.0.0: all)")
 
 
@@ -81,15 +52,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scene", nargs="?", help="built-in scene name or a .toml file")
     common(r)
     g = r.add_mutually_exclusive_group()
-    g.add_argument("--t-end", type=_positive_float, help="end time (default: the scene's t_end)")
-    g.add_argument("--steps", type=_positive_int, help="number of steps instead of an end time")
+    g.add_argument("--t-end", type=positive_float, help="end time (default: the scene's t_end)")
+    g.add_argument("--steps", type=positive_int, help="number of steps instead of an end time")
     r.add_argument("--out", help="HDF5 output file (an .xdmf file is written beside it)")
     r.add_argument(
-        "--every", type=_positive_int, default=None, help="write a frame every K steps (default 50)"
+        "--every", type=positive_int, default=None, help="write a frame every K steps (default 50)"
     )
     r.add_argument("--force", action="store_true", help="overwrite an existing output file")
     r.add_argument(
-        "--checkpoint-every", type=_positive_int, metavar="K", help="write a restart file every K steps"
+        "--checkpoint-every", type=positive_int, metavar="K", help="write a restart file every K steps"
     )
     r.add_argument("--checkpoint", metavar="FILE", help="restart file (default: OUT with .ckpt.h5)")
     r.add_argument("--restart", metavar="FILE", help="continue from a checkpoint (scene and config from it)")
@@ -108,8 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("file", help="HDF5 run file (sphwarp run --out)")
     rd.add_argument("--out", required=True, help="movie.mp4, movie.gif or a folder for PNG frames")
     rd.add_argument("--field", choices=["pressure", "density", "speed"], default="pressure")
-    rd.add_argument("--fps", type=_positive_float, default=10.0, help="frames per second (default 10)")
-    rd.add_argument("--size", type=_positive_int, default=640, help="plot size in pixels (default 640)")
+    rd.add_argument("--fps", type=positive_float, default=10.0, help="frames per second (default 10)")
+    rd.add_argument("--size", type=positive_int, default=640, help="plot size in pixels (default 640)")
     rd.add_argument("--range", type=float, nargs=2, metavar=("MIN", "MAX"), help="fixed colour range")
 
     c = sub.add_parser("check", help="run a paper test case and print its metrics")
@@ -118,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--json", action="store_true", help="print one JSON object")
 
     b = sub.add_parser("bench", help="time the right-hand side and the full step on 2D lattices")
-    b.add_argument("--n", type=_positive_int, nargs="+", help="particle counts")
+    b.add_argument("--n", type=positive_int, nargs="+", help="particle counts")
     b.add_argument("--device", type=_device, default=None)
     b.add_argument("--json", action="store_true", help="print a JSON list as the last line")
     b.add_argument("--no-startup", action="store_true", help="skip the cold/warm start-up probe")

@@ -6,7 +6,6 @@ import os
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from sphwarp.cli import main
@@ -109,52 +108,3 @@ def test_console_script_no_traceback():
     assert r.returncode == 2
     assert "Traceback" not in r.stderr
     assert "sphwarp: error: eps = 'oops'" in r.stderr
-
-
-def test_ctrl_c_leaves_valid_file(tmp_path):
-    """A real SIGINT to `sphwarp run` mid-run: exit 130 and a readable file with the frames so far."""
-    import signal
-    import time
-
-    import h5py
-
-    out = tmp_path / "cut.h5"
-    part = tmp_path / "cut.h5.part"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "sphwarp",
-            "run",
-            "disk",
-            "--steps",
-            "100000",
-            "--every",
-            "5",
-            "--out",
-            str(out),
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    deadline = time.time() + 60
-    frames = 0
-    while time.time() < deadline and frames < 3:
-        time.sleep(0.2)
-        if part.exists():
-            try:
-                with h5py.File(part, "r", locking=False) as f:
-                    frames = f["t"].shape[0]
-            except (OSError, KeyError):
-                pass
-    assert frames >= 3, "the run did not start writing frames"
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert "Traceback" not in err
-    d = read_run(out)
-    assert not part.exists()
-    assert d["attrs"]["interrupted"] and not d["attrs"]["complete"]
-    assert len(d["t"]) >= 3 and np.all(np.diff(d["step"]) > 0)
-    assert np.all(np.isfinite(d["x"]))

@@ -114,32 +114,32 @@ def test_kill_9_leaves_a_checkpoint_that_restarts(tmp_path):
     assert list(read_run(new)["step"]) == [step, step + 5]
 
 
-def test_sigterm_closes_the_file(tmp_path):
-    out = tmp_path / "term.h5"
-    part = tmp_path / "term.h5.part"
-    cmd = [
-        sys.executable,
-        "-m",
-        "sphwarp",
-        "run",
-        "disk",
-        "--steps",
-        "100000",
-        "--every",
-        "5",
-        "--out",
-        str(out),
-    ]
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_signal_mid_run_leaves_a_valid_file(tmp_path, sig):
+    """A real Ctrl-C or SIGTERM to `sphwarp run`: exit 130, a readable file with the frames so far."""
+    out = tmp_path / "cut.h5"
+    part = tmp_path / "cut.h5.part"
+    cmd = [sys.executable, "-m", "sphwarp", "run", "disk", "--steps", "100000", "--every", "5"]
+    proc = subprocess.Popen([*cmd, "--out", str(out)], stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
-    while time.time() < deadline and not part.exists():
+    frames = 0
+    while time.time() < deadline and frames < 3:
         time.sleep(0.2)
-    time.sleep(0.5)
-    proc.send_signal(signal.SIGTERM)
+        if part.exists():
+            try:
+                with h5py.File(part, "r", locking=False) as f:
+                    frames = f["t"].shape[0]
+            except (OSError, KeyError):
+                pass
+    assert frames >= 3, "the run did not start writing frames"
+    proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "Traceback" not in err
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
     d = read_run(out)
-    assert d["attrs"]["interrupted"] and len(d["t"]) >= 2
+    assert not part.exists()
+    assert d["attrs"]["interrupted"] and not d["attrs"]["complete"]
+    assert len(d["t"]) >= 3 and np.all(np.diff(d["step"]) > 0) and np.all(np.isfinite(d["x"]))
 
 
 def test_runs_are_deterministic_on_cpu(device):

@@ -15,41 +15,12 @@ import json
 import math
 from pathlib import Path
 
+from ..argtypes import number
 from . import dispersion as disp
 
-
-def _number(positive: bool):
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not math.isfinite(v) or (positive and v <= 0) or (not positive and v < 0):
-            bound = ">" if positive else ">="
-            raise argparse.ArgumentTypeError(f"expected a finite number {bound} 0, got {text!r}")
-        return v
-
-    return parse
-
-
-def _angle(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an angle in degrees, got {text!r}") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"expected a finite angle in degrees, got {text!r}")
-    return v
-
-
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}") from None
-    if v < 2:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}")
-    return v
+_positive = number(float, 0.0, strict=True)
+_angle = number(float)  # degrees
+_count = number(int, 2)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -58,12 +29,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     sub = d.add_subparsers(dest="dispersion_command", required=True, parser_class=type(d))
 
     def common(sp, eps: bool):
-        sp.add_argument("--rho", type=_number(True), default=0.95, help="rho / rho0 (default 0.95)")
-        sp.add_argument("--h", type=_number(True), default=1.3, help="h / dp (default 1.3)")
-        sp.add_argument("--n", type=_number(True), default=4.0, help="exponent n of f^n (default 4)")
+        sp.add_argument("--rho", type=_positive, default=0.95, help="rho / rho0 (default 0.95)")
+        sp.add_argument("--h", type=_positive, default=1.3, help="h / dp (default 1.3)")
+        sp.add_argument("--n", type=_positive, default=4.0, help="exponent n of f^n (default 4)")
         if eps:
-            sp.add_argument("--eps", type=_number(False), default=0.2, help="artificial pressure eps")
-        sp.add_argument("--gamma", type=_number(True), default=7.0, help="Tait exponent (default 7)")
+            sp.add_argument("--eps", type=number(float, 0.0), default=0.2, help="artificial pressure eps")
+        sp.add_argument("--gamma", type=_positive, default=7.0, help="Tait exponent (default 7)")
         sp.add_argument("--eos", choices=disp.EOS_KINDS, default="tait")
         sp.add_argument("--angle", type=_angle, default=0.0, help="direction, degrees from x (default 0)")
         sp.add_argument("--dim", type=int, choices=(1, 2), default=2, help="2: square lattice, 1: chain")

@@ -257,8 +257,6 @@ def dynamic_check(
 
 def _fit_omega2(t: np.ndarray, a: np.ndarray, guess: float) -> float:
     """omega^2 minimising sum (a - cos(omega t))^2 (or cosh for omega^2 < 0), a(0) = 1, a'(0) = 0."""
-    from scipy.optimize import minimize_scalar
-
     def model(w2):
         if w2 >= 0:
             return np.cos(math.sqrt(w2) * t)
@@ -271,8 +269,15 @@ def _fit_omega2(t: np.ndarray, a: np.ndarray, guess: float) -> float:
     grid = np.linspace(guess - 2 * span, guess + 2 * span, 801)
     best = grid[int(np.argmin([cost(g) for g in grid]))]
     step = grid[1] - grid[0]
-    r = minimize_scalar(cost, bounds=(best - step, best + step), method="bounded", options={"xatol": 1e-10})
-    return float(r.x)
+    lo, hi = best - step, best + step  # golden-section refinement of the grid minimum
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    while hi - lo > 1e-10 * max(1.0, abs(best)):
+        m1, m2 = hi - g * (hi - lo), lo + g * (hi - lo)
+        if cost(m1) < cost(m2):
+            hi = m2
+        else:
+            lo = m1
+    return 0.5 * (lo + hi)
 
 
 __all__ = [
