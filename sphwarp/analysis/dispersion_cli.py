@@ -127,8 +127,12 @@ def _curve(args) -> int:
             comments="",
         )
     if args.png:
-        import matplotlib
+        try:
+            import matplotlib
+        except ImportError:
+            from ..cli import UsageError
 
+            raise UsageError("--png needs matplotlib: pip install 'sphwarp[figures]'") from None
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
