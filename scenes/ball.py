@@ -8,13 +8,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from sphwarp.config import Config
+from sphwarp.config import Config, ConfigError
 from sphwarp.particles import Particles, jitter, lattice
 
 
 def build(c: Config) -> Particles:
     x = lattice(c.dim, c.radius, c.dp)
     x = x[np.linalg.norm(x, axis=1) <= c.radius * (1.0 + 1e-12)]
+    if len(x) < 2:
+        raise ConfigError(f"radius = {c.radius:g} with dp = {c.dp:g}: fewer than 2 particles")
     x = jitter(x, c.noise, c.dp, c.seed)
     n = len(x)
     return Particles(

@@ -7,12 +7,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from sphwarp.config import Config
-from sphwarp.particles import Particles, jitter
+from sphwarp.config import Config, ConfigError
+from sphwarp.particles import MAX_LATTICE_POINTS, Particles, jitter
 
 
 def build(c: Config) -> Particles:
     cells = int(round(2.0 * c.half_width / c.dp))
+    if cells < 2:
+        raise ConfigError(f"half_width = {c.half_width:g} with dp = {c.dp:g}: fewer than 3 particles")
+    if cells > MAX_LATTICE_POINTS:
+        raise ConfigError(
+            f"dp = {c.dp:g} would need {cells:.3g} particles (at most {MAX_LATTICE_POINTS:.0e})"
+        )
     x = np.linspace(-c.half_width, c.half_width, cells + 1)[:, None]
     v = c.zeta0 * x  # the exact initial velocity, before the noise
     x = jitter(x, c.noise, c.dp, c.seed)

@@ -166,7 +166,12 @@ def _run_setup(args):
         if out and ckpt.resolve() == out.resolve():
             raise UsageError("--checkpoint must differ from --out")
     _check_device(args.device)
-    sim = Simulation(config, device=args.device)
+    try:
+        sim = Simulation(config, device=args.device)
+    except (MemoryError, RuntimeError) as e:  # e.g. more particles than the device holds
+        raise UsageError(
+            f"cannot set up {config.scene} on {args.device or 'the default device'}: {e}"
+        ) from None
     if args.restart:
         try:
             sim.restore(arrays, scalars)

@@ -37,6 +37,9 @@ BAD_INPUTS = [
     (["run", "disk", "--device", "tpu"], "device"),
     (["run", "missing_file.toml"], "not found"),
     (["check", "sphere"], "invalid choice"),
+    (["run", "disk", "--set", "radius=0.001"], "no particles"),
+    (["run", "disk", "--set", "dp=1e-7"], "lattice points"),
+    (["run", "expansion_1d", "--set", "half_width=0.01"], "fewer than 3"),
 ]
 
 
