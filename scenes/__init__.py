@@ -5,7 +5,7 @@ from __future__ import annotations
 from sphwarp.config import Config
 from sphwarp.particles import Particles
 
-from . import ball, expansion_1d, lattice
+from . import ball, elliptical_drop, expansion_1d, lattice
 
 
 def build(config: Config) -> Particles:
@@ -15,6 +15,7 @@ def build(config: Config) -> Particles:
         "disk": ball.build,
         "sphere": ball.build,
         "lattice": lattice.build,
+        "elliptical_drop": elliptical_drop.build,
         "lattice_1d": lattice.build,
     }
     return builders[config.builder](config)

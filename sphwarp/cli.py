@@ -88,11 +88,33 @@ def build_parser() -> argparse.ArgumentParser:
     common(c)
     c.add_argument("--json", action="store_true", help="print one JSON object")
 
-    b = sub.add_parser("bench", help="time the right-hand side and the full step on 2D lattices")
+    b = sub.add_parser(
+        "bench",
+        help="time the right-hand side and the full step on 2D lattices; `bench accuracy`: error vs time",
+    )
+    b.add_argument(
+        "what", nargs="?", choices=["speed", "accuracy"], default="speed", help="speed (default) or accuracy"
+    )
+    b.add_argument(
+        "--case",
+        choices=["expansion", "drop", "onset"],
+        action="append",
+        help="accuracy: cases (default all)",
+    )
+    b.add_argument(
+        "--out", default="out/accuracy", help="accuracy: folder for CSV + PNG (default out/accuracy)"
+    )
+    b.add_argument("--quick", action="store_true", help="accuracy: coarse resolutions only")
     b.add_argument("--n", type=positive_int, nargs="+", help="particle counts")
     b.add_argument("--device", type=_device, default=None)
     b.add_argument("--json", action="store_true", help="print a JSON list as the last line")
     b.add_argument("--no-startup", action="store_true", help="skip the cold/warm start-up probe")
+
+    st = sub.add_parser("stress", help="stability sweeps (dt, eps, h/dp, rho/rho0): blow-up, clumping onset")
+    st.add_argument("--sweep", choices=["map", "cfl", "h"], action="append", help="sweeps (default all)")
+    st.add_argument("--out", default="out/stress", help="folder for CSV + PNG (default out/stress)")
+    st.add_argument("--processes", type=positive_int, default=None, help="local processes (default: cores)")
+    st.add_argument("--quick", action="store_true", help="a coarser (eps, rho) map")
 
     from .analysis import dispersion_cli
 
@@ -119,7 +141,7 @@ def _check_device(device: str | None) -> None:
 
 def cmd_scenes(_args) -> int:
     for name, title in builtin_scenes().items():
-        print(f"{name:14s} {title}")
+        print(f"{name:15s} {title}")
     return 0
 
 
@@ -368,6 +390,20 @@ def cmd_check(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    if args.what == "accuracy":
+        from .accuracy import run_all
+
+        _check_device(args.device)
+        res = run_all(
+            args.out,
+            cases=args.case or ("expansion", "drop", "onset"),
+            device=args.device,
+            quick=args.quick,
+            log=lambda m: print(m, flush=True),
+        )
+        if args.json:
+            print(json.dumps(res, default=float))
+        return 0
     from .bench import DEFAULT_CPU_SIZES, DEFAULT_GPU_SIZES, bench_size, startup_times
     from .simulation import default_device
 
@@ -397,6 +433,19 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_stress(args) -> int:
+    from .stress import run
+
+    run(
+        args.out,
+        sweeps=args.sweep or ("map", "cfl", "h"),
+        processes=args.processes,
+        quick=args.quick,
+        log=lambda m: print(m, flush=True),
+    )
+    return 0
+
+
 def cmd_dispersion(args) -> int:
     from .analysis import dispersion_cli
 
@@ -409,6 +458,7 @@ COMMANDS = {
     "check": cmd_check,
     "bench": cmd_bench,
     "dispersion": cmd_dispersion,
+    "stress": cmd_stress,
     "view": cmd_view,
     "render": cmd_render,
 }

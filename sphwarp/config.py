@@ -108,6 +108,11 @@ BUILDER_KEYS: dict[str, dict[str, Key]] = {
         "rho_init": _pos(0.98, "initial density"),
         "radius": _pos(0.1, "ball radius R"),
     },
+    "elliptical_drop": {
+        "rho_init": _pos(1.0, "initial density"),
+        "radius": _pos(0.1, "drop radius R"),
+        "strain_rate": _nonneg(1.0, "A0 of the initial velocity v = (-A0 x, A0 y)"),
+    },
     "lattice": {
         "rho_init": _pos(0.95, "initial density"),
         "nx": Key("int", 25, "particles along x", lo=1),
@@ -118,7 +123,7 @@ BUILDER_KEYS: dict[str, dict[str, Key]] = {
         "nx": Key("int", 41, "particles along the chain", lo=1),
     },
 }
-BUILDER_DIM = {"expansion_1d": 1, "disk": 2, "sphere": 3, "lattice": 2, "lattice_1d": 1}
+BUILDER_DIM = {"expansion_1d": 1, "disk": 2, "sphere": 3, "lattice": 2, "lattice_1d": 1, "elliptical_drop": 2}
 
 
 @dataclass(frozen=True)

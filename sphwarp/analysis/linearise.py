@@ -257,6 +257,7 @@ def dynamic_check(
 
 def _fit_omega2(t: np.ndarray, a: np.ndarray, guess: float) -> float:
     """omega^2 minimising sum (a - cos(omega t))^2 (or cosh for omega^2 < 0), a(0) = 1, a'(0) = 0."""
+
     def model(w2):
         if w2 >= 0:
             return np.cos(math.sqrt(w2) * t)

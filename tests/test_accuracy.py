@@ -1,0 +1,50 @@
+"""Accuracy benchmark pieces (issue 7): the elliptical-drop reference, the drop scene against it, and
+the expansion's error falling with resolution."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sphwarp import Simulation, accuracy
+
+
+def test_drop_ode_invariants_and_quadrature():
+    r = accuracy.drop_ode(0.0076, radius=1.0, a0=100.0)  # Monaghan (1994): R = 1 m, A0 = 100 /s
+    a, b, A = r["a"], r["b"], r["A"]
+    np.testing.assert_allclose(a * b, 1.0, rtol=1e-10)  # volume
+    np.testing.assert_allclose(A**2 * (a**2 + b**2), 2.0 * 100.0**2, rtol=1e-10)  # kinetic energy
+    assert b[-1] > 1.9 and a[-1] < 0.52  # the drop stretches along y
+    # independent check: the time to reach b(t_end) by quadrature of db / (A b) with A from the energy
+    assert accuracy.drop_time_of_b(b[-1], 1.0, 100.0) == pytest.approx(0.0076, rel=1e-6)
+    # an ODE step error would break the match between RK4 resolutions
+    coarse = accuracy.drop_ode(0.0076, radius=1.0, a0=100.0, steps=50)
+    assert coarse["b"][-1] == pytest.approx(b[-1], rel=1e-6)
+
+
+def test_drop_scene_follows_ode_early(device, report):
+    dp = 0.2 / 25
+    sim = Simulation.from_scene("elliptical_drop", {"dp": dp, "dt": 0.2 * 1.3 * dp / 1.4}, device=device)
+    a0, b0 = accuracy.semi_axes(sim.initial.x, sim.initial.m)
+    sim.run(t_end=0.2)
+    a, b = accuracy.semi_axes(sim.positions(), sim.masses())
+    ref = accuracy.drop_ode(sim.t, sim.config.radius, sim.config.strain_rate)
+    ea = abs(a / a0 - ref["a"][-1] / 0.1) / (ref["a"][-1] / 0.1)
+    eb = abs(b / b0 - ref["b"][-1] / 0.1) / (ref["b"][-1] / 0.1)
+    report["elliptical drop 2R/25 t=0.2 semi-axis error a"] = ea
+    report["elliptical drop 2R/25 t=0.2 semi-axis error b"] = eb
+    assert ref["b"][-1] / 0.1 > 1.2  # it has moved well away from the circle
+    assert ea < 0.01 and eb < 0.01
+
+
+def test_expansion_error_falls_with_resolution(device, report):
+    errs = []
+    for dp in (0.2, 0.1, 0.05):
+        r = accuracy.expansion_run(dp, 0.005, "paper_pc", device)
+        assert not r["blowup"]
+        errs.append(r["verr80"])
+        report[f"accuracy expansion dp={dp} dt=0.005 verr80"] = r["verr80"]
+    assert errs[0] > errs[1] > errs[2]
+    assert math.isfinite(errs[2]) and errs[2] < 0.02
