@@ -49,7 +49,7 @@ def _job(job: dict) -> dict:
 
 def jobs(sweeps=("map", "cfl", "h"), quick: bool = False) -> list[dict]:
     out = []
-    eps = EPS[::2] + (0.2,) if quick else EPS
+    eps = EPS[::2] if quick else EPS
     rhos = RHOS[::2] if quick else RHOS
     if "map" in sweeps:
         for r in rhos:
