@@ -5,7 +5,7 @@ from __future__ import annotations
 from sphwarp.config import Config
 from sphwarp.particles import Particles
 
-from . import ball, expansion_1d, lattice
+from . import ball, expansion_1d, lattice, rings
 
 
 def build(config: Config) -> Particles:
@@ -16,5 +16,6 @@ def build(config: Config) -> Particles:
         "sphere": ball.build,
         "lattice": lattice.build,
         "lattice_1d": lattice.build,
+        "rings": rings.build,
     }
     return builders[config.builder](config)

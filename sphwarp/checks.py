@@ -83,7 +83,139 @@ def disk(overrides: dict | None = None, device: str | None = None, progress: Cal
     return out
 
 
-CHECKS = {"expansion_1d": (expansion, EXPANSION_METRICS), "disk": (disk, DISK_METRICS)}
+RINGS_METRICS = [
+    ("n", "particles", ""),
+    ("t_contact", "first contact (gap < dp)", "gap 3 dp closing at 0.118: t ~ 1.7"),
+    ("t_max_compression", "maximum compression (min CoM distance)", ""),
+    ("t_separation", "separation (gap > 2h after max compression)", ""),
+    ("frag_max_1.5", "max fragments per ring (link 1.5 dp)", "eps=0: > 1 (Fig 12); eps=0.2: 1"),
+    ("frag_max_1.3", "max fragments per ring (link 1.3 dp)", ""),
+    ("frag_max_1.7", "max fragments per ring (link 1.7 dp)", ""),
+    ("frag_end_1.5", "fragments per ring at the end (1.5 dp)", "eps=0: fragments reattach"),
+    ("dx_500us", "horizontal diameter, 500 us after impact", "TODY: within 10%"),
+    ("dy_500us", "vertical diameter, 500 us after impact", "TODY: within error"),
+    ("dx_1000us", "horizontal diameter, 1000 us after impact", ""),
+    ("dy_1000us", "vertical diameter, 1000 us after impact", ""),
+    ("vcom_min", "min CoM x-velocity of the left ring", "< 0: reversed (initial +0.059)"),
+    ("vcom_end", "CoM x-velocity of the left ring at the end", ""),
+    ("momentum_err", "max |P(t) - P(0)| / sum m |v0|", "< 1e-6"),
+    ("energy_0", "total energy at t = 0", ""),
+    ("energy_end", "total energy at the end", "alpha = 1 dissipates"),
+    ("t_end", "end time", "> impact + 85"),
+    ("wall_s", "wall time (s)", ""),
+    ("us_per_step", "wall time per step (ms)", ""),
+]
+
+
+def rings(
+    overrides: dict | None = None,
+    device: str | None = None,
+    progress: Callable | None = None,
+    scene: str = "rings",
+    every_t: float = 0.5,
+    out: str | None = None,
+    frame_every_t: float = 1.0,
+) -> dict:
+    """Collision metrics of the rubber rings (SPEC section 8), recorded every ``every_t`` time units.
+
+    Times and lengths are reported in the paper's units (1 cm, 1 cm / c0) whatever the scene's.
+
+    ``out``: also write an HDF5 run file with a frame every ``frame_every_t`` (for the figures).
+    """
+    import time
+
+    import numpy as np
+
+    from .analysis import rings as rm
+
+    sim = Simulation.from_scene(scene, overrides, device=device)
+    c = sim.config
+    body = sim.body
+    m = sim.masses()
+    dt = sim.stable_dt()
+    every = max(1, int(round(every_t * c.r_outer / 4.0 / c.c0 / dt)))
+    lu = c.r_outer / 4.0  # the paper's length unit, 1 cm (outer radius 4 cm): 1 in `rings`, 0.01 m in SI
+    tu = lu / c.c0  # its time unit, 1 cm / c0
+    frames: list[dict] = []
+    writer = None
+    if out is not None:
+        from .io import HDF5Writer
+
+        writer = HDF5Writer(out, sim, force=True)
+    frame_every = max(1, int(round(frame_every_t * tu / dt)))
+
+    def record(s: Simulation) -> None:
+        if writer is not None and s.step_count % frame_every == 0:
+            writer.write(s)
+        if s.step_count % every and s.t < c.t_end - 0.5 * dt:
+            return
+        fm = rm.frame_metrics(s.positions(), s.velocities(), s.densities(), m, s.stresses(), body, c.dp,
+                              c.rho0, c.c0, c.mu)  # fmt: skip
+        fm["t"] = s.t
+        frames.append(fm)
+
+    t0 = time.perf_counter()
+    try:
+        sim.run(every=1, callback=record, progress=progress)
+    finally:
+        if writer is not None:
+            writer.close()
+    wall = time.perf_counter() - t0
+    t = np.array([f["t"] for f in frames]) / tu
+    gap = np.array([f["gap"] for f in frames]) / c.dp
+    comd = np.array([f["com1"] - f["com0"] for f in frames])
+    res: dict = {"eps": c.eps, "n": sim.n, "t_end": float(t[-1]), "wall_s": wall}
+    res["us_per_step"] = 1e3 * wall / max(sim.step_count, 1)
+    touching = np.nonzero(gap < 1.0)[0]
+    i_c = int(touching[0]) if len(touching) else None
+    res["t_contact"] = float(t[i_c]) if i_c is not None else None
+    i_m = int(np.argmin(comd))
+    res["t_max_compression"] = float(t[i_m])
+    sep = np.nonzero((gap > 2.0 * c.h_over_dp) & (np.arange(len(t)) > i_m))[0]
+    res["t_separation"] = float(t[sep[0]]) if len(sep) else None
+    for lk in rm.LINKS:
+        key = f"{lk:g}"
+        res[f"frag_max_{key}"] = max(max(f["frag0"][key], f["frag1"][key]) for f in frames)
+    res["frag_end_1.5"] = max(frames[-1]["frag0"]["1.5"], frames[-1]["frag1"]["1.5"])
+    near = np.abs(t - t[i_m]) <= 10.0
+    res["frag_near_max_compression_1.5"] = max(
+        max(f["frag0"]["1.5"], f["frag1"]["1.5"]) for f, ok in zip(frames, near, strict=True) if ok
+    )
+    if i_c is not None:
+        for us in (500, 1000):
+            target = t[i_c] + us / rm.US_PER_UNIT
+            if target <= t[-1] + 1e-9:
+                j = int(np.argmin(np.abs(t - target)))
+                res[f"dx_{us}us"] = 0.5 * (frames[j]["dx0"] + frames[j]["dx1"]) / lu
+                res[f"dy_{us}us"] = 0.5 * (frames[j]["dy0"] + frames[j]["dy1"]) / lu
+    vcom = np.array([f["vcom0"] for f in frames]) / c.c0
+    res["vcom_min"] = float(vcom.min())
+    res["vcom_end"] = float(vcom[-1])
+    res["vcom_right_end"] = float(frames[-1]["vcom1"] / c.c0)
+    p = np.array([f["momentum"] for f in frames])
+    v0 = sim.initial.v
+    scale = float(np.sum(sim.initial.m * np.linalg.norm(v0, axis=1)))
+    res["momentum_err"] = float(np.abs(p - p[0]).max() / scale)
+    e = np.array([sum(f["energy"]) for f in frames])
+    res["energy_0"] = float(e[0])
+    res["energy_end"] = float(e[-1])
+    res["series"] = {
+        "t": t.tolist(),
+        "gap_dp": gap.tolist(),
+        "frag_1.5": [[f["frag0"]["1.5"], f["frag1"]["1.5"]] for f in frames],
+        "vcom": [[f["vcom0"], f["vcom1"]] for f in frames],
+        "dx": [[f["dx0"], f["dx1"]] for f in frames],
+        "dy": [[f["dy0"], f["dy1"]] for f in frames],
+        "energy": [f["energy"] for f in frames],
+    }
+    return res
+
+
+CHECKS = {
+    "expansion_1d": (expansion, EXPANSION_METRICS),
+    "disk": (disk, DISK_METRICS),
+    "rings": (rings, RINGS_METRICS),
+}
 
 
 def format_table(results: list[dict], rows_spec: list[tuple]) -> str:

@@ -113,7 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--range", type=float, nargs=2, metavar=("MIN", "MAX"), help="fixed colour range")
 
     c = sub.add_parser("check", help="run a paper test case and print its metrics")
-    c.add_argument("case", choices=["expansion_1d", "disk"])
+    c.add_argument("case", choices=["expansion_1d", "disk", "rings"])
     common(c)
     c.add_argument("--json", action="store_true", help="print one JSON object")
 

@@ -91,6 +91,8 @@ COMMON_KEYS: dict[str, Key] = {
         "less memory)",
         choices=("verlet", "grid"),
     ),
+    "solid": Key("bool", False, "elastic solid: sigma = -P I + S, Jaumann rate (4.8), momentum (4.11)"),
+    "mu": _nonneg(0.0, "shear modulus mu of the elastic solid (4.8)"),
     "pc_evals": Key("int", 2, "paper_pc: 2 = F0 afresh at the corrected state, 1 = reuse", choices=(1, 2)),
 }
 
@@ -117,8 +119,14 @@ BUILDER_KEYS: dict[str, dict[str, Key]] = {
         "rho_init": _pos(0.95, "initial density"),
         "nx": Key("int", 41, "particles along the chain", lo=1),
     },
+    "rings": {
+        "r_inner": _pos(3.0, "inner radius of each ring"),
+        "r_outer": _pos(4.0, "outer radius of each ring"),
+        "x_centre": _pos(4.1, "ring centres at x = -x_centre and +x_centre"),
+        "speed": _nonneg(0.059, "speed of each ring towards the other (along x)"),
+    },
 }
-BUILDER_DIM = {"expansion_1d": 1, "disk": 2, "sphere": 3, "lattice": 2, "lattice_1d": 1}
+BUILDER_DIM = {"expansion_1d": 1, "disk": 2, "sphere": 3, "lattice": 2, "lattice_1d": 1, "rings": 2}
 
 
 @dataclass(frozen=True)
@@ -292,6 +300,8 @@ def resolve(scene: str, base: dict, overrides: dict, units: str | None = None) -
         params[k] = _check(k, spec, value, dim)
     if params["g"] is None:
         params["g"] = [0.0] * dim
+    if builder == "rings" and not params["solid"]:
+        raise ConfigError("builder = 'rings' needs solid = true (the rings are elastic solids)")
     if params["dt"] is None and params["cfl"] is None:
         raise ConfigError("no time step: set dt (fixed) or cfl")
     return Config(

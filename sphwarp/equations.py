@@ -86,3 +86,73 @@ def tensile_factor_int(n: int):
 def xsph_term(m_b: float, rho_a: float, rho_b: float, v_ab: wp.vec3, w: float):
     """XSPH velocity correction (4.14) without its factor: m_b / rho_ab (v_b - v_a) W_ab."""
     return (-m_b / (0.5 * (rho_a + rho_b)) * w) * v_ab
+
+
+# -- elastic solid (paper section 4, SPEC section 3) -------------------------------------------
+# Tensors are mat33 in every dimension (unused rows/columns stay 0 in 1D/2D), like vec3 positions.
+
+
+@wp.func
+def velocity_gradient_term(m_b: float, rho_b: float, v_ab: wp.vec3, grad_w: wp.vec3):
+    """Neighbour b's share of the SPH velocity gradient (SPEC section 3, the standard form).
+
+    (dv^i/dx^j)_a = sum_b m_b/rho_b (v_b - v_a)^i dW_ab/dx_a^j.
+    """
+    return wp.outer(-(m_b / rho_b) * v_ab, grad_w)
+
+
+@wp.func
+def jaumann_stress_rate(s: wp.mat33, grad_v: wp.mat33, mu: float):
+    """Deviatoric stress rate (4.8) with the strain rate (4.9) and rotation rate (4.10).
+
+    dS^ij/dt = 2 mu (eps^ij - delta^ij eps^kk / 3) + S^ik Omega^jk + Omega^ik S^kj.
+    The trace eps^kk runs over all three axes; in 2D (plane strain) eps^zz = 0, so it is the sum of
+    the two in-plane components, and delta^ij / 3 keeps S traceless with S^zz = -(S^xx + S^yy).
+    """
+    e = 0.5 * (grad_v + wp.transpose(grad_v))
+    om = 0.5 * (grad_v - wp.transpose(grad_v))
+    tr = e[0, 0] + e[1, 1] + e[2, 2]
+    return 2.0 * mu * (e - (tr / 3.0) * wp.identity(n=3, dtype=float)) + s * wp.transpose(om) + om * s
+
+
+@wp.func
+def stress_tensor(p: float, s: wp.mat33):
+    """Stress (4.6): sigma^ij = -P delta^ij + S^ij."""
+    return s - p * wp.identity(n=3, dtype=float)
+
+
+@wp.func
+def artificial_stress_2d(sigma: wp.mat33, rho: float, eps: float):
+    """Artificial stress R_a (4.12), (4.13) in 2D via the principal frame of sigma's x-y block.
+
+    tan 2 theta = 2 sigma^xy / (sigma^xx - sigma^yy); each principal value sigma'^ii > 0 gives
+    R'^ii = -eps sigma'^ii / rho^2 (else 0); R' is rotated back to the x-y frame.
+    """
+    sxx = sigma[0, 0]
+    syy = sigma[1, 1]
+    sxy = sigma[0, 1]
+    theta = 0.5 * wp.atan2(2.0 * sxy, sxx - syy)
+    c = wp.cos(theta)
+    s = wp.sin(theta)
+    # principal values: sigma rotated by -theta
+    pxx = c * c * sxx + 2.0 * s * c * sxy + s * s * syy
+    pyy = s * s * sxx - 2.0 * s * c * sxy + c * c * syy
+    k = -eps / (rho * rho)
+    rxx = wp.where(pxx > 0.0, k * pxx, 0.0)
+    ryy = wp.where(pyy > 0.0, k * pyy, 0.0)
+    out = wp.mat33(0.0)
+    out[0, 0] = rxx * c * c + ryy * s * s
+    out[1, 1] = rxx * s * s + ryy * c * c
+    out[0, 1] = (rxx - ryy) * s * c
+    out[1, 0] = out[0, 1]
+    return out
+
+
+@wp.func
+def artificial_stress_3d(sigma: wp.mat33, rho: float, eps: float):
+    """Artificial stress R_a (4.12), (4.13) in 3D: the same rule in the eigenframe of sigma."""
+    q, d = wp.eig3(sigma)
+    k = -eps / (rho * rho)
+    rp = wp.vec3(wp.where(d[0] > 0.0, k * d[0], 0.0), wp.where(d[1] > 0.0, k * d[1], 0.0),
+                 wp.where(d[2] > 0.0, k * d[2], 0.0))  # fmt: skip
+    return q * wp.diag(rp) * wp.transpose(q)

@@ -3,7 +3,9 @@
 Each integrator advances a :class:`sphwarp.simulation.Simulation` by one step of ``dt``, leaving the
 step's start state in ``x0, v0, rho0`` (for a rollback after a blow-up), using only
 ``sim.evaluate`` (the right-hand side) and the linear-combination kernel :func:`lincomb`, so the
-algorithms read like the paper's equations.  Drift velocities are the XSPH ones (4.14) where the
+algorithms read like the paper's equations.  Every field "integrated like rho" (SPEC section 4:
+rho, and the deviatoric stress S of a solid) is advanced by the same lines, over
+``sim.buf.density_like()``.  Drift velocities are the XSPH ones (4.14) where the
 scene enables XSPH (``sim.move`` adds the correction), else the velocity itself.
 """
 
@@ -58,6 +60,24 @@ def move(out: wp.array, x: wp.array, v: wp.array, dv, cv: float, f: wp.array, cf
         )
 
 
+def evaluate(sim, start: bool) -> None:
+    """The right-hand side at the current state into the start-of-step (F0, D0, W0, dS0) or the
+    predicted-state (F, D, W, dS) derivatives."""
+    s = sim.buf
+    if start:
+        sim.evaluate(s.x, s.v, s.rho, s.F0, s.D0, s.W0, s.S, s.dS0)
+    else:
+        sim.evaluate(s.x, s.v, s.rho, s.F, s.D, s.W, s.S, s.dS)
+
+
+def save_start(s) -> None:
+    """x0, v0 and q0 for every density-like q = the current state (the step's start)."""
+    wp.copy(s.x0, s.x)
+    wp.copy(s.v0, s.v)
+    for q, q0, _, _ in s.density_like():
+        wp.copy(q0, q)
+
+
 class PaperPC:
     """The paper's predictor-corrector (A4)-(A8).
 
@@ -75,16 +95,16 @@ class PaperPC:
     def step(self, sim, dt: float) -> None:
         s = sim.buf
         if not sim.derivatives_valid:
-            sim.evaluate(s.x, s.v, s.rho, s.F0, s.D0, s.W0)
-        wp.copy(s.x0, s.x)
-        wp.copy(s.v0, s.v)
-        wp.copy(s.rho0, s.rho)
+            evaluate(sim, start=True)
+        save_start(s)
         move(s.x, s.x0, s.v0, sim.xsph(s.W0), dt, s.F0, 0.5 * dt * dt)  # (A5)
         lincomb(s.v, s.v0, s.F0, dt, s.F0, 0.0)  # (A4)
-        lincomb(s.rho, s.rho0, s.D0, dt, s.D0, 0.0)  # (A6)
-        sim.evaluate(s.x, s.v, s.rho, s.F, s.D, s.W)
+        for q, q0, dq0, _ in s.density_like():
+            lincomb(q, q0, dq0, dt, dq0, 0.0)  # (A6): rho = rho0 + dt D0 (and S likewise)
+        evaluate(sim, start=False)
         lincomb(s.v, s.v, s.F, 0.5 * dt, s.F0, -0.5 * dt)  # (A7)
-        lincomb(s.rho, s.rho, s.D, 0.5 * dt, s.D0, -0.5 * dt)  # (A8)
+        for q, _, dq0, dq in s.density_like():
+            lincomb(q, q, dq, 0.5 * dt, dq0, -0.5 * dt)  # (A8): rho += dt/2 (D - D0)
         if self.evals == 1:
             s.swap_derivatives()
             sim.derivatives_valid = True
@@ -104,17 +124,17 @@ class MidpointPC:
 
     def step(self, sim, dt: float) -> None:
         s = sim.buf
-        sim.evaluate(s.x, s.v, s.rho, s.F0, s.D0, s.W0)
-        wp.copy(s.x0, s.x)
-        wp.copy(s.v0, s.v)
-        wp.copy(s.rho0, s.rho)
+        evaluate(sim, start=True)
+        save_start(s)
         move(s.x, s.x0, s.v0, sim.xsph(s.W0), 0.5 * dt, s.F0, 0.0)
         lincomb(s.v, s.v0, s.F0, 0.5 * dt, s.F0, 0.0)
-        lincomb(s.rho, s.rho0, s.D0, 0.5 * dt, s.D0, 0.0)
-        sim.evaluate(s.x, s.v, s.rho, s.F, s.D, s.W)
+        for q, q0, dq0, _ in s.density_like():
+            lincomb(q, q0, dq0, 0.5 * dt, dq0, 0.0)
+        evaluate(sim, start=False)
         move(s.x, s.x0, s.v, sim.xsph(s.W), dt, s.F, 0.0)
         lincomb(s.v, s.v0, s.F, dt, s.F, 0.0)
-        lincomb(s.rho, s.rho0, s.D, dt, s.D, 0.0)
+        for q, q0, _, dq in s.density_like():
+            lincomb(q, q0, dq, dt, dq, 0.0)
         sim.derivatives_valid = False
 
 
@@ -133,16 +153,16 @@ class LeapfrogPC:
     def step(self, sim, dt: float) -> None:
         s = sim.buf
         if not sim.derivatives_valid:  # first step: derivatives at the initial state
-            sim.evaluate(s.x, s.v, s.rho, s.F0, s.D0, s.W0)
-        wp.copy(s.x0, s.x)  # the step's start state, kept for a rollback
-        wp.copy(s.v0, s.v)
-        wp.copy(s.rho0, s.rho)
+            evaluate(sim, start=True)
+        save_start(s)  # the step's start state, kept for a rollback
         move(s.x, s.x, s.v0, sim.xsph(s.W0), 0.5 * dt, s.F0, 0.0)  # r_1/2
         lincomb(s.v, s.v0, s.F0, 0.5 * dt, s.F0, 0.0)
-        lincomb(s.rho, s.rho0, s.D0, 0.5 * dt, s.D0, 0.0)
-        sim.evaluate(s.x, s.v, s.rho, s.F, s.D, s.W)
+        for q, q0, dq0, _ in s.density_like():
+            lincomb(q, q0, dq0, 0.5 * dt, dq0, 0.0)
+        evaluate(sim, start=False)
         lincomb(s.v, s.v0, s.F, dt, s.F, 0.0)
-        lincomb(s.rho, s.rho0, s.D, dt, s.D, 0.0)
+        for q, q0, _, dq in s.density_like():
+            lincomb(q, q0, dq, dt, dq, 0.0)
         move(s.x, s.x, s.v, sim.xsph(s.W), 0.5 * dt, s.F, 0.0)
         s.swap_derivatives()
         sim.derivatives_valid = True

@@ -6,6 +6,8 @@ Layout (one file per run):
   t (F,) float64, step (F,) int64, h (F,) float64 -- per frame
   x, v (F, N, D) float32; rho, p (F, N) float32 -- per frame
   m (N,) float32; zeros (N,) float32 in 1D/2D (the XDMF file's missing coordinates)
+  solid scenes only: body (N,) int32 (which body, e.g. ring, each particle belongs to) and
+  S (F, N, D, D) float32, the deviatoric stress, per frame
 Frames are appended and flushed one by one into ``NAME.part``, which is renamed to ``NAME``
 when the writer closes (also after Ctrl-C), so a crash never leaves a half-written file in place
 of a good one and an interrupted run still leaves a readable file with the frames so far.
@@ -60,8 +62,12 @@ class HDF5Writer:
         f.create_dataset("t", shape=(0,), maxshape=(None,), dtype="f8")
         f.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8")
         f.create_dataset("h", shape=(0,), maxshape=(None,), dtype="f8")
-        for name, axes in FRAME_FIELDS.items():
-            shape = (n, d) if axes == 2 else (n,)
+        self.fields = dict(FRAME_FIELDS)
+        if c.solid:
+            f.create_dataset("body", data=np.asarray(sim.body, dtype=np.int32))
+            self.fields["S"] = 3
+        for name, axes in self.fields.items():
+            shape = {3: (n, d, d), 2: (n, d), 1: (n,)}[axes]
             f.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape), dtype="f4", chunks=(1, *shape))
         self.frames = 0
 
@@ -71,8 +77,10 @@ class HDF5Writer:
         if self.frames and self.f["step"][-1] == sim.step_count:
             return  # this step is written already
         data = {"x": sim.positions(), "v": sim.velocities(), "rho": sim.densities(), "p": sim.pressures()}
+        if "S" in self.fields:
+            data["S"] = sim.stresses()
         k = self.frames
-        for name in ("t", "step", "h", *FRAME_FIELDS):
+        for name in ("t", "step", "h", *self.fields):
             self.f[name].resize(k + 1, axis=0)
         self.f["t"][k] = sim.t
         self.f["step"][k] = sim.step_count

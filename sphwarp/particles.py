@@ -11,13 +11,15 @@ import numpy as np
 class Particles:
     """Initial particles in ``dim`` dimensions (float64 NumPy arrays).
 
-    ``x``, ``v``: (N, D); ``rho``, ``m``: (N,).
+    ``x``, ``v``: (N, D); ``rho``, ``m``: (N,); ``body`` (N,) int: which body (e.g. ring) each
+    particle belongs to, for solid scenes (None elsewhere).
     """
 
     x: np.ndarray
     v: np.ndarray
     rho: np.ndarray
     m: np.ndarray
+    body: np.ndarray | None = None
 
     def __post_init__(self):
         n, d = self.x.shape

@@ -17,11 +17,16 @@ import warp as wp
 from .eos import eos_funcs
 from .equations import (
     artificial_pressure_pair,
+    artificial_stress_2d,
+    artificial_stress_3d,
     artificial_viscosity,
     continuity_term,
+    jaumann_stress_rate,
     pressure_term,
+    stress_tensor,
     tensile_factor,
     tensile_factor_int,
+    velocity_gradient_term,
     xsph_term,
 )
 from .kernels import cubic_dwdr, cubic_w_dwdr
@@ -41,6 +46,8 @@ class Features:
     body_force: bool = False
     n_int: int = 0  # whole exponent n of f^n compiled in (0: any real n, via pow)
     verlet: bool = True  # neighbours from the Verlet list (else hash-grid queries)
+    solid: bool = False  # elastic solid (4.6)-(4.13): stress tensors from solid_stress_kernel
+    dim: int = 0  # solid only: the dimension (picks the principal-frame rule of the artificial stress)
 
 
 _EOS_CACHE: dict = {}
@@ -106,8 +113,17 @@ def fluid_rhs_kernel(f: Features):
         pos_rule: int,
         alpha: float,
         beta: float,
+        b: int,
+        sig: wp.array(dtype=wp.mat33),
+        rart: wp.array(dtype=wp.mat33),
+        sig_a: wp.mat33,
+        r_a: wp.mat33,
     ):
-        """Neighbour b's share of dv_a/dt, d rho_a/dt and the XSPH sum (0 < r < 2h)."""
+        """Neighbour b's share of dv_a/dt, d rho_a/dt and the XSPH sum (0 < r < 2h).
+
+        Solids (``f.solid``): momentum (4.11) with ``sig`` = sigma/rho^2 and ``rart`` = R per
+        particle (from :func:`solid_stress_kernel`) in place of P/rho^2 and R_ab of (2.1).
+        """
         r = wp.sqrt(r2)
         m_b = aux_b[0]  # aux = (m, rho, P/rho^2, c_s)
         v_ab = va - vb
@@ -118,9 +134,17 @@ def fluid_rhs_kernel(f: Features):
             dwdr = cubic_dwdr(r, h, norm)
         grad_w = (dwdr / r) * r_ab
         pr2_b = aux_b[2]
-        coef = pressure_term(pr2_a, pr2_b)
-        if wp.static(f.artificial_pressure):
-            coef += artificial_pressure_pair(pr2_a, pr2_b, eps, pos_rule) * f_n(w, inv_w_dp, n)
+        coef = float(0.0)
+        tens = wp.vec3(0.0)
+        if wp.static(f.solid):
+            sig_ab = sig_a + sig[b]  # sigma_a/rho_a^2 + sigma_b/rho_b^2 (4.11)
+            if wp.static(f.artificial_pressure):
+                sig_ab += f_n(w, inv_w_dp, n) * (r_a + rart[b])  # f_ab^n (R_a + R_b) (4.12)
+            tens = sig_ab * grad_w
+        else:
+            coef = pressure_term(pr2_a, pr2_b)
+            if wp.static(f.artificial_pressure):
+                coef += artificial_pressure_pair(pr2_a, pr2_b, eps, pos_rule) * f_n(w, inv_w_dp, n)
         if wp.static(f.viscosity):
             vr = wp.dot(v_ab, r_ab)
             if wp.static(f.visc_all_pairs):
@@ -131,7 +155,10 @@ def fluid_rhs_kernel(f: Features):
         xs = wp.vec3(0.0)
         if wp.static(f.xsph):
             xs = xsph_term(m_b, rho_a, aux_b[1], v_ab, w)
-        return -(m_b * coef) * grad_w, continuity_term(m_b, v_ab, grad_w), xs
+        acc = -(m_b * coef) * grad_w
+        if wp.static(f.solid):
+            acc += m_b * tens  # (4.11): sum_b m_b (sigma/rho^2 terms - Pi_ab I) . grad_a W_ab
+        return acc, continuity_term(m_b, v_ab, grad_w), xs
 
     @wp.kernel(module="unique", enable_backward=False)
     def fluid_rhs(
@@ -154,6 +181,8 @@ def fluid_rhs_kernel(f: Features):
         beta: float,
         xsph_eps: float,
         g: wp.vec3,
+        sig: wp.array(dtype=wp.mat33),
+        rart: wp.array(dtype=wp.mat33),
         dvdt: wp.array(dtype=wp.vec3),
         drhodt: wp.array(dtype=float),
         dxsph: wp.array(dtype=wp.vec3),
@@ -165,6 +194,11 @@ def fluid_rhs_kernel(f: Features):
         rho_a = aux_a[1]
         pr2_a = aux_a[2]
         c_a = aux_a[3]
+        sig_a = wp.mat33(0.0)
+        r_a = wp.mat33(0.0)
+        if wp.static(f.solid):
+            sig_a = sig[a]
+            r_a = rart[a]
         support2 = 4.0 * h * h
         acc = wp.vec3(0.0)
         drho = float(0.0)
@@ -177,7 +211,8 @@ def fluid_rhs_kernel(f: Features):
                 r2 = wp.dot(r_ab, r_ab)
                 if r2 < support2 and r2 > 0.0:
                     da, dr, dx = pair(r_ab, r2, va, rho_a, pr2_a, c_a, v[b], aux[b],
-                                      h, norm, inv_w_dp, eps, n, pos_rule, alpha, beta)  # fmt: skip
+                                      h, norm, inv_w_dp, eps, n, pos_rule, alpha, beta,
+                                      b, sig, rart, sig_a, r_a)  # fmt: skip
                     acc += da
                     drho += dr
                     xs += dx
@@ -187,7 +222,8 @@ def fluid_rhs_kernel(f: Features):
                 r2 = wp.dot(r_ab, r_ab)
                 if b != a and r2 < support2 and r2 > 0.0:
                     da, dr, dx = pair(r_ab, r2, va, rho_a, pr2_a, c_a, v[b], aux[b],
-                                      h, norm, inv_w_dp, eps, n, pos_rule, alpha, beta)  # fmt: skip
+                                      h, norm, inv_w_dp, eps, n, pos_rule, alpha, beta,
+                                      b, sig, rart, sig_a, r_a)  # fmt: skip
                     acc += da
                     drho += dr
                     xs += dx
@@ -200,6 +236,82 @@ def fluid_rhs_kernel(f: Features):
 
     _RHS_CACHE[f] = fluid_rhs
     return fluid_rhs
+
+
+_SOLID_CACHE: dict = {}
+
+
+def solid_stress_kernel(f: Features):
+    """The elastic solid's first pass over neighbours (paper section 4), one kernel per feature set.
+
+    Per particle a: the SPH velocity gradient, then dS/dt by the Jaumann rate (4.8)-(4.10), the
+    stress sigma = -P I + S (4.6) with P from the EOS pass (the linear EOS (4.7) for the paper's
+    rings), and the artificial stress R_a (4.12)-(4.13)
+    in sigma's principal frame (2D: the paper's rotation by theta; 3D: eigenframe).
+    Outputs ``dsdt``, ``sig`` = sigma_a / rho_a^2 and ``rart`` = R_a for the momentum pass (4.11).
+    """
+    key = (f.verlet, f.dim, f.artificial_pressure)
+    if key in _SOLID_CACHE:
+        return _SOLID_CACHE[key]
+    art_stress = artificial_stress_2d if f.dim == 2 else artificial_stress_3d
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def solid_stress(
+        grid: wp.uint64,
+        counts: wp.array(dtype=int),
+        nbrs: wp.array(dtype=int),
+        capacity: int,
+        col_major: int,
+        offset: int,
+        x: wp.array(dtype=wp.vec3),
+        v: wp.array(dtype=wp.vec3),
+        aux: wp.array(dtype=wp.vec4),
+        p: wp.array(dtype=float),
+        s: wp.array(dtype=wp.mat33),
+        h: float,
+        norm: float,
+        mu: float,
+        eps: float,
+        dsdt: wp.array(dtype=wp.mat33),
+        sig: wp.array(dtype=wp.mat33),
+        rart: wp.array(dtype=wp.mat33),
+    ):
+        a = offset + wp.tid()
+        xa = x[a]
+        va = v[a]
+        support2 = 4.0 * h * h
+        grad_v = wp.mat33(0.0)
+        if wp.static(f.verlet):
+            n_all = x.shape[0]
+            for j in range(counts[a]):
+                b = nbrs[list_index(a, j, n_all, capacity, col_major)]
+                r_ab = xa - x[b]
+                r2 = wp.dot(r_ab, r_ab)
+                if r2 < support2 and r2 > 0.0:
+                    r = wp.sqrt(r2)
+                    aux_b = aux[b]
+                    grad_w = (cubic_dwdr(r, h, norm) / r) * r_ab
+                    grad_v += velocity_gradient_term(aux_b[0], aux_b[1], va - v[b], grad_w)
+        else:
+            for b in wp.hash_grid_query(grid, xa, 2.0 * h):
+                r_ab = xa - x[b]
+                r2 = wp.dot(r_ab, r_ab)
+                if b != a and r2 < support2 and r2 > 0.0:
+                    r = wp.sqrt(r2)
+                    aux_b = aux[b]
+                    grad_w = (cubic_dwdr(r, h, norm) / r) * r_ab
+                    grad_v += velocity_gradient_term(aux_b[0], aux_b[1], va - v[b], grad_w)
+        aux_a = aux[a]
+        rho_a = aux_a[1]
+        s_a = s[a]
+        dsdt[a] = jaumann_stress_rate(s_a, grad_v, mu)
+        sigma = stress_tensor(p[a], s_a)
+        sig[a] = sigma / (rho_a * rho_a)
+        if wp.static(f.artificial_pressure):
+            rart[a] = art_stress(sigma, rho_a, eps)
+
+    _SOLID_CACHE[key] = solid_stress
+    return solid_stress
 
 
 _SIGNAL_CACHE: dict = {}

@@ -19,7 +19,7 @@ from . import integrators
 from .config import Config, load_scene
 from .kernels import cubic_w_np, kernel_norm
 from .neighbors import NeighborList
-from .rhs import Features, eos_kernel, fluid_rhs_kernel, signal_kernel
+from .rhs import Features, eos_kernel, fluid_rhs_kernel, signal_kernel, solid_stress_kernel
 
 wp.set_module_options({"enable_backward": False})
 
@@ -45,13 +45,21 @@ def features_for(c: Config, eps: float | None = None) -> Features:
         body_force=any(gk != 0.0 for gk in c.g),
         n_int=int(c.n) if float(c.n).is_integer() and 1 <= c.n <= 16 else 0,
         verlet=c.neighbour_search == "verlet",
+        solid=c.solid,
+        dim=c.dim if c.solid else 0,
     )
 
 
 class Buffers:
-    """Device arrays of the state and the integrator's work space (vec3 in every dimension)."""
+    """Device arrays of the state and the integrator's work space (vec3 in every dimension).
 
-    def __init__(self, n: int, device, xsph: bool = True):
+    Solids (``solid``) add the deviatoric stress S (mat33 in every dimension, like the vec3
+    positions) with its start-of-step copy S0 and rates dS0, dS, and the momentum pass's inputs
+    sig = sigma/rho^2 and rart = R (4.12); fluids allocate none of them (1-element placeholders
+    for sig and rart, which the fluid kernel never reads).
+    """
+
+    def __init__(self, n: int, device, xsph: bool = True, solid: bool = False):
         def vec():
             return wp.zeros(n, dtype=wp.vec3, device=device)
 
@@ -67,6 +75,17 @@ class Buffers:
         self.p = sca()  # EOS pass: P and the packed neighbour data (m, rho, P/rho^2, c_s)
         self.aux = wp.zeros(n, dtype=wp.vec4, device=device)
         self.m_tmp = sca()
+
+        def ten(k=n):
+            return wp.zeros(k, dtype=wp.mat33, device=device)
+
+        self.solid = solid
+        if solid:
+            self.S, self.S0, self.dS0, self.dS = ten(), ten(), ten(), ten()
+            self.sig, self.rart = ten(), ten()
+        else:
+            self.S = self.S0 = self.dS0 = self.dS = None
+            self.sig, self.rart = ten(1), ten(1)
         # Slot k holds particle perm[k]: the arrays are kept sorted by grid cell for locality.
         self.perm = wp.array(np.arange(n, dtype=np.int32), device=device)
         self.perm_tmp = wp.zeros(n, dtype=int, device=device)
@@ -75,6 +94,17 @@ class Buffers:
         self.F0, self.F = self.F, self.F0
         self.D0, self.D = self.D, self.D0
         self.W0, self.W = self.W, self.W0
+        self.dS0, self.dS = self.dS, self.dS0
+
+    def density_like(self) -> list[tuple]:
+        """The fields integrated "like rho" (SPEC section 4): (q, q0, dq/dt at start, dq/dt predicted).
+
+        rho always; the deviatoric stress S for solids.
+        """
+        out = [(self.rho, self.rho0, self.D0, self.D)]
+        if self.solid:
+            out.append((self.S, self.S0, self.dS0, self.dS))
+        return out
 
 
 def _vec3(a: np.ndarray) -> np.ndarray:
@@ -106,7 +136,7 @@ class Simulation:
         self.dim = config.dim
         self.initial = build(config)
         self.n = self.initial.n
-        self.buf = Buffers(self.n, self.device, xsph=config.xsph)
+        self.buf = Buffers(self.n, self.device, xsph=config.xsph, solid=config.solid)
         self.eps = float(config.eps)
         self.sort_every = sort_every
         self.block_dim = block_dim  # CUDA threads per block of the pair loop
@@ -155,6 +185,8 @@ class Simulation:
         b.v.assign(wp.array(_vec3(p.v), dtype=wp.vec3, device=self.device))
         b.rho.assign(p.rho.astype(np.float32))
         b.m.assign(p.m.astype(np.float32))
+        if b.solid:
+            b.S.zero_()
         b.perm.assign(np.arange(self.n, dtype=np.int32))
         self.nlist.invalidate()
         self.t = 0.0
@@ -182,19 +214,40 @@ class Simulation:
     def masses(self) -> np.ndarray:
         return self._host(self.buf.m)
 
+    def stresses(self) -> np.ndarray:
+        """The deviatoric stress S, (N, D, D) in the original order (solid scenes only)."""
+        if not self.buf.solid:
+            raise ValueError(f"scene {self.config.scene!r} is not a solid: it has no stress")
+        return self._host(self.buf.S)[:, : self.dim, : self.dim]
+
+    @property
+    def body(self) -> np.ndarray | None:
+        """Which body each particle belongs to ((N,) int, original order), or None."""
+        return self.initial.body
+
     def pressures(self) -> np.ndarray:
         """P from the current densities (the EOS pass is run afresh)."""
         b = self.buf
         self._eos_pass(b.rho)
         return self._host(b.p)
 
-    def set_state(self, x=None, v=None, rho=None, m=None) -> None:
-        """Overwrite positions, velocities, densities or masses ((N, D) / (N,) arrays, original order).
+    def set_state(self, x=None, v=None, rho=None, m=None, S=None) -> None:
+        """Overwrite positions, velocities, densities, masses or stresses (original order).
 
+        Shapes (N, D) for x, v; (N,) for rho, m; (N, D, D) for the deviatoric stress S (solids).
         Derivatives are re-evaluated at the next step.
         """
         b = self.buf
         perm = b.perm.numpy()
+        if S is not None:
+            if not b.solid:
+                raise ValueError("S is only defined for solid scenes")
+            S = np.asarray(S, dtype=np.float64)
+            if S.shape != (self.n, self.dim, self.dim) or not np.all(np.isfinite(S)):
+                raise ValueError(f"S must be a finite array of shape {(self.n, self.dim, self.dim)}")
+            host = np.zeros((self.n, 3, 3), dtype=np.float32)
+            host[:, : self.dim, : self.dim] = S
+            b.S.assign(host[perm])
         for name, value, arr in (("x", x, b.x), ("v", v, b.v), ("rho", rho, b.rho), ("m", m, b.m)):
             if value is None:
                 continue
@@ -234,8 +287,11 @@ class Simulation:
         self.dp = (hi - lo) / (self.n - 1) if self.dim == 1 else (vol / self.n) ** (1.0 / self.dim)
         self.h = self.config.h_over_dp * self.dp
 
-    def evaluate(self, x, v, rho, F, D, W) -> None:
-        """F = dv/dt, D = d rho/dt and W = XSPH correction at the state (x, v, rho)."""
+    def evaluate(self, x, v, rho, F, D, W, S=None, dS=None) -> None:
+        """F = dv/dt, D = d rho/dt and W = XSPH correction at the state (x, v, rho).
+
+        Solids: also dS = dS/dt (4.8) at the stress S, from a first pass over the neighbours.
+        """
         if self.config.h_mode == "follow":
             self._follow_expansion(x, rho)
         if self.config.neighbour_search == "verlet":
@@ -243,12 +299,51 @@ class Simulation:
         else:
             self.nlist.grid.build(x, 2.0 * self.h)
         self._eos_pass(rho)
+        if self.buf.solid:
+            self._solid_pass(x, v, S, dS)
         self._interact(x, v, F, D, W)
 
     def _eos_pass(self, rho: wp.array) -> None:
         c = self.config
         b = self.buf
         wp.launch(self._eos, self.n, inputs=[rho, b.m, c.rho0, c.c0, c.gamma, b.p, b.aux], device=self.device)
+
+    def _split(self, launch: Callable[[int, int], None]) -> None:
+        """Run ``launch(lo, hi)`` over the particles, split over the CPU threads when there are several."""
+        if self._pool is None:
+            launch(0, self.n)
+            return
+        bounds = np.linspace(0, self.n, self.threads + 1).astype(int)
+        for f in [self._pool.submit(launch, lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]:
+            f.result()
+
+    def _solid_pass(self, x, v, S, dS) -> None:
+        """Velocity gradient, dS/dt (4.8), sigma/rho^2 and the artificial stress R (4.12) per particle."""
+        b, nl = self.buf, self.nlist
+        kernel = solid_stress_kernel(self.features)
+        args = [x, v, b.aux, b.p, S, self.h, kernel_norm(self.dim, self.h), float(self.config.mu), self.eps]
+
+        def launch(lo: int, hi: int) -> None:
+            wp.launch(
+                kernel,
+                hi - lo,
+                inputs=[
+                    nl.grid.id,
+                    nl.counts,
+                    nl.nbrs,
+                    nl.capacity,
+                    nl.col_major,
+                    lo,
+                    *args,
+                    dS,
+                    b.sig,
+                    b.rart,
+                ],
+                device=self.device,
+                block_dim=self.block_dim,
+            )
+
+        self._split(launch)
 
     def _interact(self, x, v, F, D, W) -> None:
         """The pair loop alone (grid and EOS pass already done for this state).
@@ -264,7 +359,7 @@ class Simulation:
         kernel = fluid_rhs_kernel(self.features)
         nl = self.nlist
         args = [x, v, self.buf.aux, h, norm, inv_w_dp, self.eps, c.n, int(c.pos_rule), c.alpha, c.beta]
-        args += [c.xsph_eps, self._g, F, D, W]
+        args += [c.xsph_eps, self._g, self.buf.sig, self.buf.rart, F, D, W]
 
         def launch(lo: int, hi: int) -> None:
             wp.launch(
@@ -275,12 +370,7 @@ class Simulation:
                 block_dim=self.block_dim,
             )
 
-        if self._pool is None:
-            launch(0, self.n)
-            return
-        bounds = np.linspace(0, self.n, self.threads + 1).astype(int)
-        for f in [self._pool.submit(launch, lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]:
-            f.result()
+        self._split(launch)
 
     def xsph(self, W: wp.array):
         """The XSPH correction array for a drift, or None when the scene does not use XSPH."""
@@ -317,8 +407,11 @@ class Simulation:
         grid.build(b.x, 2.0 * self.h)
         gid = wp.uint64(grid.id)
         pairs = [(b.x, b.x0), (b.v, b.v0), (b.rho, b.rho0), (b.m, b.m_tmp), (b.perm, b.perm_tmp)]
+        if b.solid:
+            pairs.append((b.S, b.S0))
         if self.derivatives_valid:
             pairs += [(b.F0, b.F), (b.D0, b.D)] + ([(b.W0, b.W)] if self.config.xsph else [])
+            pairs += [(b.dS0, b.dS)] if b.solid else []
         for src, dst in pairs:
             wp.launch(_gather, self.n, inputs=[gid, src, dst], device=self.device)
         b.x, b.x0 = b.x0, b.x
@@ -326,6 +419,8 @@ class Simulation:
         b.rho, b.rho0 = b.rho0, b.rho
         b.m, b.m_tmp = b.m_tmp, b.m
         b.perm, b.perm_tmp = b.perm_tmp, b.perm
+        if b.solid:
+            b.S, b.S0 = b.S0, b.S
         if self.derivatives_valid:
             b.swap_derivatives()
         self.nlist.invalidate()  # its indices refer to the old order
@@ -361,7 +456,7 @@ class Simulation:
     def check_health(self) -> None:
         """Raise :class:`SimulationError` if the state is not sane; one device pass, 4 ints back.
 
-        Causes, in order: non-finite x, v or rho; speed above 10 (c0 + initial max speed);
+        Causes, in order: non-finite x, v or rho (or, for solids, S); speed above 10 (c0 + initial max speed);
         density outside [0.01, 100] rho0; a particle 10 domain widths outside the initial box.
         """
         self._bad.fill_(self.n)
@@ -375,6 +470,11 @@ class Simulation:
         )
         bad = self._bad.numpy()
         if np.all(bad >= self.n):
+            if b.solid and not np.all(np.isfinite(b.S.numpy())):
+                raise SimulationError(
+                    f"blow-up: non-finite stress S at step {self.step_count}, t = {self.t:.6g}; "
+                    f"likely cause: time step too large (dt = {self.last_dt:.3g})"
+                )
             return
         cause = int(np.argmax(bad < self.n))
         particle = int(b.perm.numpy()[bad[cause]])
@@ -396,6 +496,8 @@ class Simulation:
         wp.copy(b.x, b.x0)
         wp.copy(b.v, b.v0)
         wp.copy(b.rho, b.rho0)
+        if b.solid:
+            wp.copy(b.S, b.S0)
         self.t -= self.last_dt
         self.step_count -= 1
         self.derivatives_valid = False
@@ -440,8 +542,12 @@ class Simulation:
         """Everything needed to continue this run bit for bit: device arrays (slot order) and scalars."""
         b, nl = self.buf, self.nlist
         arrays = {"x": b.x, "v": b.v, "rho": b.rho, "m": b.m, "perm": b.perm}
+        if b.solid:
+            arrays["S"] = b.S
         if self.derivatives_valid:
             arrays.update(F0=b.F0, D0=b.D0, W0=b.W0)
+            if b.solid:
+                arrays["dS0"] = b.dS0
         if nl.valid:
             arrays.update(nl_counts=nl.counts, nl_nbrs=nl.nbrs, nl_x_ref=nl.x_ref)
         scalars = {
@@ -463,13 +569,15 @@ class Simulation:
         b, nl = self.buf, self.nlist
         if arrays["x"].shape[0] != self.n:
             raise ValueError(f"snapshot has {arrays['x'].shape[0]} particles, this simulation {self.n}")
-        for name in ("x", "v", "rho", "m", "perm"):
+        for name in ("x", "v", "rho", "m", "perm") + (("S",) if b.solid else ()):
             getattr(b, name).assign(arrays[name])
         self.derivatives_valid = bool(scalars["derivatives_valid"])
         if self.derivatives_valid:
             b.F0.assign(arrays["F0"])
             b.D0.assign(arrays["D0"])
             b.W0.assign(arrays["W0"])
+            if b.solid:
+                b.dS0.assign(arrays["dS0"])
         nl.valid = bool(scalars["nl_valid"])
         if nl.valid:
             nl.capacity = int(scalars["nl_capacity"])

@@ -1,0 +1,36 @@
+"""Two colliding rubber rings (paper section 4, Figs 12-13; SPEC section 8).
+
+Cell centres of a Cartesian grid of spacing dp kept where r_inner <= |x - centre| <= r_outer (the
+roughened edges Swegle found least stable), one grid per ring, centred at x = -x_centre (body 0,
+moving at +speed along x) and x = +x_centre (body 1, moving at -speed); uniform density rho0,
+mass rho0 dp^2, zero stress.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sphwarp.config import Config
+from sphwarp.particles import Particles, jitter, lattice
+
+
+def ring(c: Config) -> np.ndarray:
+    """One ring's particles about the origin."""
+    x = lattice(2, c.r_outer, c.dp)
+    r = np.linalg.norm(x, axis=1)
+    tol = 1e-12 * c.r_outer
+    return x[(r >= c.r_inner - tol) & (r <= c.r_outer + tol)]
+
+
+def build(c: Config) -> Particles:
+    x1 = ring(c)
+    k = len(x1)
+    shift = np.array([c.x_centre, 0.0])
+    x = np.concatenate([x1 - shift, x1 + shift])
+    x = jitter(x, c.noise, c.dp, c.seed)
+    v = np.zeros_like(x)
+    v[:k, 0] = c.speed
+    v[k:, 0] = -c.speed
+    body = np.repeat(np.arange(2), k)
+    n = len(x)
+    return Particles(x=x, v=v, rho=np.full(n, c.rho0), m=np.full(n, c.rho0 * c.dp**2), body=body)
