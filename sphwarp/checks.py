@@ -92,6 +92,9 @@ RINGS_METRICS = [
     ("frag_max_1.3", "max fragments per ring (link 1.3 dp)", ""),
     ("frag_max_1.7", "max fragments per ring (link 1.7 dp)", ""),
     ("frag_end_1.5", "fragments per ring at the end (1.5 dp)", "eps=0: fragments reattach"),
+    ("pieces_max", "max pieces (>= 10 particles) per ring", "eps=0: > 1; eps=0.2: 1"),
+    ("t_first_piece", "first time a ring is in > 1 piece", "eps=0: near max compression"),
+    ("pieces_end", "pieces per ring at the end", ""),
     ("dx_500us", "horizontal diameter, 500 us after impact", "TODY: within 10%"),
     ("dy_500us", "vertical diameter, 500 us after impact", "TODY: within error"),
     ("dx_1000us", "horizontal diameter, 1000 us after impact", ""),
@@ -177,6 +180,10 @@ def rings(
         key = f"{lk:g}"
         res[f"frag_max_{key}"] = max(max(f["frag0"][key], f["frag1"][key]) for f in frames)
     res["frag_end_1.5"] = max(frames[-1]["frag0"]["1.5"], frames[-1]["frag1"]["1.5"])
+    pieces = np.array([max(f["pieces0"], f["pieces1"]) for f in frames])
+    res["pieces_max"] = int(pieces.max())
+    res["pieces_end"] = int(pieces[-1])
+    res["t_first_piece"] = float(t[np.argmax(pieces > 1)]) if pieces.max() > 1 else None
     near = np.abs(t - t[i_m]) <= 10.0
     res["frag_near_max_compression_1.5"] = max(
         max(f["frag0"]["1.5"], f["frag1"]["1.5"]) for f, ok in zip(frames, near, strict=True) if ok
@@ -203,6 +210,7 @@ def rings(
         "t": t.tolist(),
         "gap_dp": gap.tolist(),
         "frag_1.5": [[f["frag0"]["1.5"], f["frag1"]["1.5"]] for f in frames],
+        "pieces": [[f["pieces0"], f["pieces1"]] for f in frames],
         "vcom": [[f["vcom0"], f["vcom1"]] for f in frames],
         "dx": [[f["dx0"], f["dx1"]] for f in frames],
         "dy": [[f["dy0"], f["dy1"]] for f in frames],

@@ -2,8 +2,9 @@
 
 Fragments: connected components of the graph joining particles of one ring closer than
 ``link`` (default 1.5 dp; the count is reported for 1.3, 1.5 and 1.7 dp to show the rule is
-robust).  Diameters: the ring's extent along x (horizontal) and y (vertical).  Energy per unit
-mass: kinetic v^2/2, the linear EOS's internal energy e(rho) with de = P/rho^2 d rho,
+robust); "pieces" count only fragments of >= MIN_PIECE particles, so that a lone particle
+knocked off the surface is not called a fracture.  Diameters: the ring's extent along x
+(horizontal) and y (vertical).  Energy per unit mass: kinetic v^2/2, the linear EOS's internal energy e(rho) with de = P/rho^2 d rho,
 e = c0^2 (ln(rho/rho0) + rho0/rho - 1), and the shear energy S:S / (4 mu rho).
 """
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 LINKS = (1.3, 1.5, 1.7)  # fragment link distances in units of dp
+MIN_PIECE = 10  # a "piece" is a fragment of at least this many particles (single strays excluded)
 US_PER_UNIT = 1e4 / 852.0  # the paper's time unit, 1 cm / 852 m/s, in microseconds (11.74 us)
 
 
@@ -54,7 +56,9 @@ def frame_metrics(x, v, rho, m, S, body, dp: float, rho0: float, c0: float, mu: 
         sel = body == k
         xk = x[sel]
         out[f"frag{k}"] = {f"{lk:g}": int(len(fragments(xk, lk * dp))) for lk in LINKS}
-        out[f"largest{k}"] = int(fragments(xk, 1.5 * dp)[0])
+        sizes = fragments(xk, 1.5 * dp)
+        out[f"largest{k}"] = int(sizes[0])
+        out[f"pieces{k}"] = int(np.sum(sizes >= MIN_PIECE))
         out[f"dx{k}"] = float(xk[:, 0].max() - xk[:, 0].min())
         out[f"dy{k}"] = float(xk[:, 1].max() - xk[:, 1].min())
         out[f"com{k}"] = float(np.average(xk[:, 0], weights=m[sel]))
