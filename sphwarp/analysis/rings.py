@@ -5,7 +5,8 @@ Fragments: connected components of the graph joining particles of one ring close
 robust); "pieces" count only fragments of >= MIN_PIECE particles, so that a lone particle
 knocked off the surface is not called a fracture.  Diameters: the ring's extent along x
 (horizontal) and y (vertical).  Energy per unit mass: kinetic v^2/2, the linear EOS's internal
-energy e(rho) with de = P/rho^2 d rho, e = c0^2 (ln(rho/rho0) + rho0/rho - 1), and the shear energy S:S / (4 mu rho).
+energy e(rho) with de = P/rho^2 d rho, e = c0^2 (ln(rho/rho0) + rho0/rho - 1),
+and the shear energy S:S / (4 mu rho).
 """
 
 from __future__ import annotations
