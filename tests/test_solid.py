@@ -13,6 +13,7 @@ import pytest
 import warp as wp
 
 from sphwarp import Simulation
+from sphwarp.analysis import rings as rm
 from sphwarp.equations import artificial_stress_2d, artificial_stress_3d, jaumann_stress_rate
 
 EPS = 0.2
@@ -146,3 +147,52 @@ def test_rigid_rotation_stress_rate_is_the_jaumann_rotation():
         ds[:, :2, :2], np.broadcast_to(expected, (len(ds), 2, 2)), atol=1e-2 * 0.05 * 0.04
     )
     np.testing.assert_allclose(np.einsum("nij,ij->n", ds[:, :2, :2], s0), 0.0, atol=1e-7)  # d|S|^2/dt = 0
+
+
+# -- colliding rings (SPEC section 8) at the paper's resolution, to just past maximum compression --
+# Fracture needs the paper's dp = 0.1: at dp = 0.125-0.2 the eps = 0 rings only shed single
+# particles by t = 90.  At dp = 0.1 the eps = 0 rings break into pieces at t ~ 69 (maximum
+# compression of the bouncing eps = 0.2 case: t = 69.5), so the runs stop at T_RINGS.
+T_RINGS = 76.0
+_RINGS: dict = {}
+
+
+def rings_run(eps: float) -> dict:
+    """Rings scene for ``eps`` to T_RINGS: pieces per ring and CoM x-velocities every time unit."""
+    if eps in _RINGS:
+        return _RINGS[eps]
+    sim = Simulation.from_scene("rings", {"eps": eps, "t_end": T_RINGS}, device="cpu", threads=2)
+    body, m = sim.body, sim.masses()
+    rec: dict = {"t": [], "pieces": [], "vcom": []}
+
+    def record(s):
+        x, v = s.positions(), s.velocities()
+        rec["t"].append(s.t)
+        sizes = [rm.fragments(x[body == k], 1.5 * s.config.dp) for k in (0, 1)]
+        rec["pieces"].append([int(np.sum(z >= rm.MIN_PIECE)) for z in sizes])
+        rec["vcom"].append([float(np.average(v[body == k, 0], weights=m[body == k])) for k in (0, 1)])
+
+    sim.run(every=50, callback=record)
+    out = {k: np.array(val) for k, val in rec.items()}
+    out["finite"] = bool(np.all(np.isfinite(sim.velocities())) and np.all(np.isfinite(sim.stresses())))
+    _RINGS[eps] = out
+    return out
+
+
+def test_rings_eps0_fracture_near_maximum_compression(report):
+    r = rings_run(0.0)
+    broken = r["pieces"].max(axis=1) > 1
+    assert broken.any(), "eps = 0: no ring broke into more than one piece"
+    t_break = r["t"][np.argmax(broken)]
+    report["rings eps=0 first fracture t (dp=0.1)"] = t_break
+    assert 55.0 <= t_break <= T_RINGS  # near maximum compression (t ~ 70), not at first contact
+
+
+def test_rings_eps02_bounce_in_one_piece(report):
+    r = rings_run(0.2)
+    assert r["finite"]
+    assert np.all(r["pieces"] == 1), "eps = 0.2: a ring broke"
+    v0, v1 = r["vcom"][:, 0], r["vcom"][:, 1]
+    assert v0[0] > 0.05 and v1[0] < -0.05
+    report["rings eps=0.2 CoM velocity at t=76"] = v0[-1]
+    assert v0[-1] < 0.0 and v1[-1] > 0.0, "eps = 0.2: the centre-of-mass velocities did not reverse"
