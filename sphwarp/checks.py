@@ -85,7 +85,7 @@ def disk(overrides: dict | None = None, device: str | None = None, progress: Cal
 
 RINGS_METRICS = [
     ("n", "particles", ""),
-    ("t_contact", "first contact (gap < dp)", "gap 3 dp closing at 0.118: t ~ 1.7"),
+    ("t_contact", "first contact (gap < dp)", "free flight would close the 3 dp gap at t = 1.7"),
     ("t_max_compression", "maximum compression (min CoM distance)", ""),
     ("t_separation", "separation (gap > 2h after max compression)", ""),
     ("frag_max_1.5", "max fragments per ring (link 1.5 dp)", "eps=0: > 1 (Fig 12); eps=0.2: 1"),
