@@ -5,7 +5,7 @@ from __future__ import annotations
 from sphwarp.config import Config
 from sphwarp.particles import Particles
 
-from . import ball, elliptical_drop, expansion_1d, lattice
+from . import ball, elliptical_drop, expansion_1d, lattice, rings
 
 
 def build(config: Config) -> Particles:
@@ -17,5 +17,6 @@ def build(config: Config) -> Particles:
         "lattice": lattice.build,
         "elliptical_drop": elliptical_drop.build,
         "lattice_1d": lattice.build,
+        "rings": rings.build,
     }
     return builders[config.builder](config)
