@@ -1,4 +1,4 @@
-"""Bytes per particle of fluid scenes and the largest N that fits a memory budget.
+"""Bytes per particle of fluid and solid scenes and the largest N that fits a memory budget.
 
     python tools/memory_report.py [--budget-gb 8] [--device cpu]
 
@@ -24,7 +24,7 @@ def main() -> None:
     ap.add_argument("--device", default="cpu")
     a = ap.parse_args()
     wp.config.log_level = wp.LOG_WARNING
-    cases = [("disk", {"dp": 0.0005}), ("sphere", {"dp": 0.004}), ("expansion_1d", {})]
+    cases = [("disk", {"dp": 0.0005}), ("sphere", {"dp": 0.004}), ("expansion_1d", {}), ("rings", {})]
     for scene, overrides in cases:
         for mode in ("verlet", "grid"):
             sim = Simulation.from_scene(scene, {**overrides, "neighbour_search": mode}, device=a.device)
