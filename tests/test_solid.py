@@ -196,3 +196,19 @@ def test_rings_eps02_bounce_in_one_piece(report):
     assert v0[0] > 0.05 and v1[0] < -0.05
     report["rings eps=0.2 CoM velocity at t=76"] = v0[-1]
     assert v0[-1] < 0.0 and v1[-1] > 0.0, "eps = 0.2: the centre-of-mass velocities did not reverse"
+
+
+def test_fragment_and_gap_metrics_on_known_sets():
+    """Components of a chain, a separate cluster and a lone particle; the exact gap of two sets."""
+    from sphwarp.analysis import rings as rm
+
+    chain = np.stack([np.arange(30) * 0.1, np.zeros(30)], axis=1)  # links of 0.1: one component
+    cluster = np.array([[5.0, 5.0], [5.05, 5.0], [5.0, 5.05]])
+    lone = np.array([[-3.0, 2.0]])
+    x = np.concatenate([chain, cluster, lone])
+    sizes = rm.fragment_sizes(x, [0.099, 0.15])
+    assert sizes[0.15].tolist() == [30, 3, 1]
+    assert sizes[0.099].tolist()[:2] == [3, 1] and len(sizes[0.099]) == 32  # chain links break
+    a = np.array([[0.0, 0.0], [1.0, 0.0]])
+    b = np.array([[4.0, 3.0], [1.5, 2.0], [9.0, 0.0]])
+    assert rm.min_gap(a, b) == pytest.approx(np.hypot(0.5, 2.0))

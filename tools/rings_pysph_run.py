@@ -21,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from sphwarp import Simulation  # noqa: E402
 from sphwarp.analysis import rings as rm  # noqa: E402
+from sphwarp.neighbors import nearest_distances  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -29,8 +30,6 @@ def main(argv=None) -> int:
     ap.add_argument("--t-end", type=float, default=2e-4)
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    from scipy.spatial import cKDTree
-
     sim = Simulation.from_scene("rings_pysph", {"t_end": args.t_end}, device=args.device)
     sim.step(2)  # compile
     t0 = time.perf_counter()
@@ -44,7 +43,7 @@ def main(argv=None) -> int:
         sizes = rm.fragments(xk, 1.5 * dx)
         out[f"pieces{k}"] = int(np.sum(sizes >= rm.MIN_PIECE))
         out[f"fragments{k}"] = int(len(sizes))
-        out[f"max_nn_gap{k}_dx"] = float(cKDTree(xk).query(xk, k=2)[0][:, 1].max() / dx)
+        out[f"max_nn_gap{k}_dx"] = float(nearest_distances(xk, 4.0 * dx).max() / dx)
         out[f"vcom{k}"] = float(v[body == k, 0].mean())
     print(json.dumps(out, indent=1))
     if args.json:

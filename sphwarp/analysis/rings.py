@@ -13,29 +13,70 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..neighbors import neighbor_lists
+
 LINKS = (1.3, 1.5, 1.7)  # fragment link distances in units of dp
 MIN_PIECE = 10  # a "piece" is a fragment of at least this many particles (single strays excluded)
 US_PER_UNIT = 1e4 / 852.0  # the paper's time unit, 1 cm / 852 m/s, in microseconds (11.74 us)
 
 
+def _pairs(x: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(i, j, distance) of the pairs i < j closer than ``radius``, from the project's hash grid."""
+    lists = neighbor_lists(x, radius)
+    i = np.repeat(np.arange(len(x)), [len(nb) for nb in lists])
+    j = np.concatenate(lists) if len(lists) else np.zeros(0, dtype=int)
+    keep = j > i
+    i, j = i[keep], j[keep].astype(np.int64)
+    return i, j, np.linalg.norm(x[i] - x[j], axis=1)
+
+
+def _components(n: int, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Component label of each of n nodes joined by edges (i, j): hooking + pointer jumping."""
+    lab = np.arange(n)
+    while True:
+        m = np.minimum(lab[i], lab[j])
+        new = lab.copy()
+        np.minimum.at(new, lab[i], m)  # hook each root onto the smaller label
+        np.minimum.at(new, lab[j], m)
+        while True:  # pointer jumping: every node points at its root
+            nxt = new[new]
+            if np.array_equal(nxt, new):
+                break
+            new = nxt
+        if np.array_equal(new, lab):
+            return lab
+        lab = new
+
+
+def fragment_sizes(x: np.ndarray, links: list[float]) -> dict:
+    """For each link distance, the component sizes (largest first) of particles closer than it."""
+    i, j, d = _pairs(x, max(links))
+    out = {}
+    for link in links:
+        k = d < link
+        _, sizes = np.unique(_components(len(x), i[k], j[k]), return_counts=True)
+        out[link] = np.sort(sizes)[::-1]
+    return out
+
+
 def fragments(x: np.ndarray, link: float) -> np.ndarray:
     """Sizes of the connected components (largest first) of particles closer than ``link``."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
-    pairs = cKDTree(x).query_pairs(link, output_type="ndarray")
-    n = len(x)
-    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = connected_components(g, directed=False)
-    return np.sort(np.bincount(labels))[::-1]
+    return fragment_sizes(x, [link])[link]
 
 
 def min_gap(xa: np.ndarray, xb: np.ndarray) -> float:
-    """Smallest distance between a particle of set a and one of set b."""
-    from scipy.spatial import cKDTree
+    """Smallest distance between a particle of set a and one of set b (exact).
 
-    return float(cKDTree(xa).query(xb)[0].min())
+    Any pair closer than g0, the distance from a's rightmost to b's leftmost particle, lies in
+    the strips x_a >= min x_b - g0 and x_b <= max x_a + g0: only those are compared.
+    """
+    g0 = float(np.linalg.norm(xa[np.argmax(xa[:, 0])] - xb[np.argmin(xb[:, 0])]))
+    a = xa[xa[:, 0] >= xb[:, 0].min() - g0]
+    b = xb[xb[:, 0] <= xa[:, 0].max() + g0]
+    d = g0
+    for chunk in np.array_split(b, max(1, len(b) // 256)):
+        d = min(d, float(np.sqrt(((a[:, None, :] - chunk[None, :, :]) ** 2).sum(-1)).min()))
+    return d
 
 
 def energy(v: np.ndarray, rho: np.ndarray, m: np.ndarray, S: np.ndarray, rho0: float, c0: float, mu: float):
@@ -56,8 +97,9 @@ def frame_metrics(x, v, rho, m, S, body, dp: float, rho0: float, c0: float, mu: 
     for k in (0, 1):
         sel = body == k
         xk = x[sel]
-        out[f"frag{k}"] = {f"{lk:g}": int(len(fragments(xk, lk * dp))) for lk in LINKS}
-        sizes = fragments(xk, 1.5 * dp)
+        by_link = fragment_sizes(xk, [lk * dp for lk in LINKS])
+        out[f"frag{k}"] = {f"{lk:g}": int(len(by_link[lk * dp])) for lk in LINKS}
+        sizes = by_link[1.5 * dp]
         out[f"largest{k}"] = int(sizes[0])
         out[f"pieces{k}"] = int(np.sum(sizes >= MIN_PIECE))
         out[f"dx{k}"] = float(xk[:, 0].max() - xk[:, 0].min())
