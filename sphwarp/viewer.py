@@ -224,7 +224,7 @@ class Viewer(_Display):
         playing: bool = True,
         pause_at_step: int | None = None,
         pause_at_t: float | None = None,
-        fps: float = 20.0,
+        fps: float = 10.0,
     ):
         self.sim = sim
         self.writer = writer
@@ -442,7 +442,7 @@ class Viewer(_Display):
                     self._draw(snap)
                     speed = float(np.linalg.norm(snap["v"], axis=1).max())
                     now = time.perf_counter()
-                    if self.dim >= 2 and sim_n_ok(snap) and now - self._f05[1] > 0.25:
+                    if self.dim >= 2 and sim_n_ok(snap) and now - self._f05[1] > 1.0:
                         self._f05 = (clumping(snap["x"], snap["dp"])["f05"], now)
                     r = self.readout
                     r["t"] = f"{snap['t']:.6g}"
