@@ -212,3 +212,7 @@ def test_fragment_and_gap_metrics_on_known_sets():
     a = np.array([[0.0, 0.0], [1.0, 0.0]])
     b = np.array([[4.0, 3.0], [1.5, 2.0], [9.0, 0.0]])
     assert rm.min_gap(a, b) == pytest.approx(np.hypot(0.5, 2.0))
+    # touching float32 sets whose defining pair sits exactly on the strip bounds
+    a32 = np.array([[-0.05619969, 0.0], [-1.0, 0.0]], dtype=np.float32)
+    b32 = np.array([[0.056199685, 0.0], [1.0, 0.0]], dtype=np.float32)
+    assert rm.min_gap(a32, b32) == pytest.approx(0.05619969 + 0.056199685, rel=1e-6)

@@ -7,7 +7,7 @@ the HDF5 run files ``rings_eps0.h5`` / ``rings_eps0.2.h5`` (a frame per time uni
 ``rings_eps*.json`` to DIR (default ``out/rings``); ``--reuse`` plots existing run files instead.
 Then:
 
-* ``fig12.png``: eps = 0 just after maximum compression (the fractured rings);
+* ``fig12.png``: eps = 0 just after the collision's maximum compression (the fractured rings);
 * ``fig13.png``: eps = 0.2, panels a-f: impact, 500 us and 1000 us after impact (the paper's
   13b, 13c), and three later times as the rings bounce apart and oscillate freely;
 * ``rings_eps0.gif``, ``rings_eps0.2.gif``: every frame, particles coloured by ring.
@@ -87,11 +87,18 @@ def main(argv=None) -> int:
             run(eps, out, args.device)
     runs = {eps: read_run(out / f"rings_eps{eps:g}.h5") for eps in (0.0, 0.2)}
 
+    # The collision's maximum compression, from the run that bounces: the broken eps = 0 rings
+    # keep creeping together, so their own minimum centre distance comes much later.
+    t_m = float(runs[0.2]["t"][contact_and_compression(runs[0.2])[1]])
     d = runs[0.0]
-    i_c, i_m = contact_and_compression(d)
-    k = min(i_m + 3, len(d["t"]) - 1)  # just after maximum compression
+    k = int(np.argmin(np.abs(d["t"] - (t_m + 5.0))))  # just after maximum compression
     fig, ax = plt.subplots(figsize=(6, 4))
-    draw(ax, d, k, f"Fig 12: eps = 0, t = {d['t'][k]:.0f} (max compression at t = {d['t'][i_m]:.0f})")
+    draw(
+        ax,
+        d,
+        k,
+        f"Fig 12: eps = 0, t = {d['t'][k]:.0f} (maximum compression of the collision at t = {t_m:.0f})",
+    )
     fig.tight_layout()
     fig.savefig(out / "fig12.png", dpi=160)
     plt.close(fig)

@@ -70,7 +70,9 @@ def min_gap(xa: np.ndarray, xb: np.ndarray) -> float:
     Any pair closer than g0, the distance from a's rightmost to b's leftmost particle, lies in
     the strips x_a >= min x_b - g0 and x_b <= max x_a + g0: only those are compared.
     """
+    xa, xb = np.asarray(xa, dtype=np.float64), np.asarray(xb, dtype=np.float64)
     g0 = float(np.linalg.norm(xa[np.argmax(xa[:, 0])] - xb[np.argmin(xb[:, 0])]))
+    g0 *= 1.0 + 1e-9  # the pair that defines g0 must pass the strip tests below
     a = xa[xa[:, 0] >= xb[:, 0].min() - g0]
     b = xb[xb[:, 0] <= xa[:, 0].max() + g0]
     d = g0
