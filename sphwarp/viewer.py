@@ -206,6 +206,14 @@ class _Display:
     def stop_server(self) -> None:
         self.server.stop()
 
+    def wait(self) -> None:
+        """Block until Ctrl-C or :meth:`stop` (KeyboardInterrupt propagates after stopping)."""
+        try:
+            while not self._stop.is_set():
+                time.sleep(0.2)
+        finally:
+            self.stop()
+
 
 class Viewer(_Display):
     """A live viewer of ``sim``; call :meth:`start`, then :meth:`wait` (Ctrl-C) or :meth:`stop`.
@@ -466,14 +474,6 @@ class Viewer(_Display):
         self._dirty.set()
 
     # -- life cycle ------------------------------------------------------------------------------
-    def wait(self) -> None:
-        """Block until Ctrl-C (KeyboardInterrupt propagates after :meth:`stop`)."""
-        try:
-            while not self._stop.is_set():
-                time.sleep(0.2)
-        finally:
-            self.stop()
-
     def stop(self) -> Path | None:
         """Stop both threads and the server; close the writer (last state written). Idempotent."""
         first = not self._stop.is_set()
@@ -576,13 +576,6 @@ class ReplayViewer(_Display):
                     self.play_button.label = "Play"
                 else:
                     self.slider.value = k + 1  # fires refresh
-
-    def wait(self) -> None:
-        try:
-            while not self._stop.is_set():
-                time.sleep(0.2)
-        finally:
-            self.stop()
 
     def stop(self) -> None:
         if self._stop.is_set():

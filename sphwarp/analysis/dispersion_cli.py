@@ -23,6 +23,12 @@ _angle = number(float)  # degrees
 _count = number(int, 2)
 
 
+def _describe(p, branch: str) -> dict:
+    """The lattice and model a result belongs to (the JSON output's common keys)."""
+    keys = ("rho", "h", "n", "gamma", "eos", "angle", "dim", "hessian", "r_model")
+    return {**{k: getattr(p, k) for k in keys}, "branch": branch}
+
+
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add `dispersion` with its `curve` and `critical` subcommands to the `sphwarp` parser."""
     d = subparsers.add_parser("dispersion", help="dispersion relation of the lattice (paper section 3)")
@@ -150,17 +156,8 @@ def _curve(args) -> int:
         fig.savefig(args.png, dpi=120)
         plt.close(fig)
     summary = {
-        "rho": p.rho,
-        "h": p.h,
-        "n": p.n,
+        **_describe(p, args.branch),
         "eps": p.eps,
-        "gamma": p.gamma,
-        "eos": p.eos,
-        "angle": p.angle,
-        "dim": p.dim,
-        "hessian": p.hessian,
-        "r_model": p.r_model,
-        "branch": args.branch,
         "stable": bool(np.all(om2 >= 0)),
         "k_unstable": [float(x) for x in unstable],
         "k": [float(x) for x in k],
@@ -190,16 +187,7 @@ def _critical(args) -> int:
     p, kmax = _lattice(args, 0.0)
     res = disp.critical_eps(p, branch=args.branch, kmax=kmax)
     out = {
-        "rho": p.rho,
-        "h": p.h,
-        "n": p.n,
-        "gamma": p.gamma,
-        "eos": p.eos,
-        "angle": p.angle,
-        "dim": p.dim,
-        "hessian": p.hessian,
-        "r_model": p.r_model,
-        "branch": args.branch,
+        **_describe(p, args.branch),
         "pressure": p.pressure,
         **res.as_dict(),
     }
