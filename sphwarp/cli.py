@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     rd = sub.add_parser("render", help="render a .h5 run file to .mp4, .gif or a folder of PNG frames")
     rd.add_argument("file", help="HDF5 run file (sphwarp run --out)")
     rd.add_argument("--out", required=True, help="movie.mp4, movie.gif or a folder for PNG frames")
-    rd.add_argument("--field", choices=["pressure", "density", "speed"], default="pressure")
+    rd.add_argument("--field", choices=["pressure", "density", "speed", "stress"], default="pressure")
     rd.add_argument("--fps", type=positive_float, default=10.0, help="frames per second (default 10)")
     rd.add_argument("--size", type=positive_int, default=640, help="plot size in pixels (default 640)")
     rd.add_argument("--range", type=float, nargs=2, metavar=("MIN", "MAX"), help="fixed colour range")

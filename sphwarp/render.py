@@ -145,13 +145,11 @@ def colour_bar(img: np.ndarray, lo: float, hi: float, x0: int, width: int = 16, 
     draw_text(img, _fmt(lo), x0 + width + 6, bottom - 5 * scale, scale)
 
 
-FIELD_DATASET = {"pressure": "p", "density": "rho", "speed": "v"}
-
-
 def frame_values(f, field: str, k: int) -> np.ndarray:
-    if field == "speed":
-        return np.linalg.norm(f["v"][k], axis=1)
-    return f[FIELD_DATASET[field]][k]
+    """The colour-map values of frame k of an open run file (see viewer.field_values)."""
+    from .viewer import field_values
+
+    return field_values(field, f["rho"][k], f["p"][k], f["v"][k], f["S"][k] if "S" in f else None)
 
 
 def render_file(
@@ -171,8 +169,10 @@ def render_file(
     import h5py
     import imageio.v2 as imageio
 
-    if field not in FIELD_DATASET:
-        raise ValueError(f"unknown field {field!r} (expected one of {', '.join(FIELD_DATASET)})")
+    from .viewer import SOLID_FIELDS
+
+    if field not in SOLID_FIELDS:
+        raise ValueError(f"unknown field {field!r} (expected one of {', '.join(SOLID_FIELDS)})")
     out = Path(out)
     kind = out.suffix.lower() if out.suffix.lower() in (".mp4", ".gif") else "frames"
     if kind == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:

@@ -29,6 +29,7 @@ import numpy as np
 from .render import colormap
 
 FIELDS = ("pressure", "density", "speed")
+SOLID_FIELDS = (*FIELDS, "stress")  # stress: the equivalent (von Mises) deviatoric stress
 MAX_POINTS = 500_000  # clouds above this are subsampled for display (the simulation is not)
 
 
@@ -40,14 +41,27 @@ def _import_viser():
     return viser
 
 
-def field_values(field: str, rho: np.ndarray, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+def equivalent_stress(S: np.ndarray) -> np.ndarray:
+    """sqrt(3/2 S:S) of the deviatoric stress S (N, D, D); in 2D plane strain S^zz = -(S^xx + S^yy)."""
+    ss = np.sum(S * S, axis=(1, 2))
+    if S.shape[1] == 2:
+        ss = ss + (S[:, 0, 0] + S[:, 1, 1]) ** 2
+    return np.sqrt(1.5 * ss)
+
+
+def field_values(field: str, rho: np.ndarray, p: np.ndarray, v: np.ndarray, S=None) -> np.ndarray:
+    """The per-particle values a colour map shows for ``field`` (stress needs S, solids only)."""
+    if field == "stress":
+        if S is None:
+            raise ValueError("colour by stress needs a solid scene (it has a stress S)")
+        return equivalent_stress(np.asarray(S))
     if field == "pressure":
         return p
     if field == "density":
         return rho
     if field == "speed":
         return np.linalg.norm(v, axis=1)
-    raise ValueError(f"unknown field {field!r} (expected one of {', '.join(FIELDS)})")
+    raise ValueError(f"unknown field {field!r} (expected one of {', '.join(SOLID_FIELDS)})")
 
 
 def _pad3(x: np.ndarray) -> np.ndarray:
@@ -129,8 +143,10 @@ class _Display:
         cam.near = dist * 1e-3
         cam.far = dist * 20.0
 
-    def _add_colour_controls(self, gui) -> None:
-        self.field = gui.add_dropdown("colour by", FIELDS, initial_value="pressure")
+    def _add_colour_controls(self, gui, solid: bool = False) -> None:
+        self.field = gui.add_dropdown(
+            "colour by", SOLID_FIELDS if solid else FIELDS, initial_value="pressure"
+        )
         self.auto_range = gui.add_checkbox("auto range", True)
         self.range_min = gui.add_number("range min", 0.0, step=1e-6)
         self.range_max = gui.add_number("range max", 1.0, step=1e-6)
@@ -287,7 +303,7 @@ class Viewer(_Display):
             self.eps_slider = gui.add_slider("eps", 0.0, 1.0, 0.01, min(self.eps_on_value, 1.0))
             self.eps_number = gui.add_number("eps (exact)", self.eps_on_value, min=0.0, step=1e-4)
         with gui.add_folder("colour"):
-            self._add_colour_controls(gui)
+            self._add_colour_controls(gui, solid=sim.buf.solid)
         with gui.add_folder("readout"):
             self.readout = _Readout(gui, ("t", "step", "steps/s", "N", "max |v|", "f05"))
         self.readout["N"] = str(sim.n)
@@ -425,6 +441,8 @@ class Viewer(_Display):
             "step": sim.step_count,
             "dp": sim.dp,
         }
+        if sim.buf.solid:
+            snap["S"] = sim.stresses()
         if not np.all(np.isfinite(x)):
             self.error = f"non-finite positions at step {sim.step_count}"
             self.playing = False
@@ -467,7 +485,7 @@ class Viewer(_Display):
             time.sleep(max(0.0, 1.0 / self.fps - (time.perf_counter() - t0)))
 
     def _draw(self, snap: dict) -> None:
-        values = field_values(self.field.value, snap["rho"], snap["p"], snap["v"])
+        values = field_values(self.field.value, snap["rho"], snap["p"], snap["v"], snap.get("S"))
         self.show(snap["x"], self.colours(values))
 
     def refresh(self) -> None:
@@ -529,7 +547,7 @@ class ReplayViewer(_Display):
         self.slider = gui.add_slider("frame", 0, max(self.frames - 1, 0), 1, 0)
         self.fps_slider = gui.add_slider("frames/s", 1, 30, 1, int(fps))
         with gui.add_folder("colour"):
-            self._add_colour_controls(gui)
+            self._add_colour_controls(gui, solid="S" in f)
         with gui.add_folder("readout"):
             self.readout = _Readout(gui, ("t", "step", "frame"))
 
@@ -556,7 +574,8 @@ class ReplayViewer(_Display):
         with self._lock:
             f = self.f
             x, v, rho, p = f["x"][k], f["v"][k], f["rho"][k], f["p"][k]
-        values = field_values(self.field.value, rho, p, v)
+            S = f["S"][k] if "S" in f else None
+        values = field_values(self.field.value, rho, p, v, S)
         self.show(x, self.colours(values))
         if k != self.current:
             self.current = k

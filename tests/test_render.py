@@ -79,3 +79,28 @@ def test_mp4_or_clear_error(run_file, tmp_path, capsys, monkeypatch):
 def test_bad_inputs(tmp_path, capsys):
     assert main(["render", str(tmp_path / "none.h5"), "--out", str(tmp_path / "m.gif")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_stress_field_for_solids(tmp_path):
+    """Colour by stress: the equivalent stress of a solid's S; a fluid file refuses it in one line."""
+    from sphwarp import Simulation
+    from sphwarp.cli import main
+    from sphwarp.io import HDF5Writer
+    from sphwarp.viewer import equivalent_stress, field_values
+
+    S = np.zeros((2, 2, 2))
+    S[0, 0, 1] = S[0, 1, 0] = 1.0  # pure shear: sqrt(3/2 * 2) = sqrt(3)
+    S[1, 0, 0], S[1, 1, 1] = 1.0, -1.0  # S^zz = 0: sqrt(3/2 * 2)
+    np.testing.assert_allclose(equivalent_stress(S), [np.sqrt(3.0), np.sqrt(3.0)])
+    with pytest.raises(ValueError, match="solid"):
+        field_values("stress", np.ones(2), np.ones(2), np.zeros((2, 2)))
+    sim = Simulation.from_scene("rings", {}, device="cpu")
+    run = tmp_path / "rings.h5"
+    with HDF5Writer(run, sim) as w:
+        sim.run(steps=20, every=10, callback=w.write)
+    gif = tmp_path / "stress.gif"
+    assert main(["render", str(run), "--out", str(gif), "--field", "stress", "--size", "200"]) == 0
+    assert gif.stat().st_size > 0
+    fluid = tmp_path / "disk.h5"
+    assert main(["run", "disk", "--steps", "2", "--out", str(fluid)]) == 0
+    assert main(["render", str(fluid), "--out", str(tmp_path / "x.gif"), "--field", "stress"]) == 2
