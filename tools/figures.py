@@ -180,6 +180,15 @@ def run_expansion(device: str | None) -> dict:
 
 
 # -- figures ---------------------------------------------------------------------------------------------
+def _square_xy(ax, lim: float) -> None:
+    """Equal-aspect x-y axes over [-lim, lim]^2 (the disk and the sphere slab)."""
+    ax.set_aspect("equal")
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+
+
 def _save(fig, path: Path) -> None:
     fig.savefig(path, dpi=150)
     print(path)
@@ -194,11 +203,7 @@ def fig7_8(plt, disk: dict, out: Path) -> None:
         m = metrics.clumping(f["x"], r["dp"])
         x = f["x"]
         ax.scatter(x[:, 0], x[:, 1], s=3.0, c="k", linewidths=0)
-        ax.set_aspect("equal")
-        ax.set_xlim(-lim, lim)
-        ax.set_ylim(-lim, lim)
-        ax.set_xlabel("x")
-        ax.set_ylabel("y")
+        _square_xy(ax, lim)
         ax.set_title(
             f"{'Fig 7' if eps == 0 else 'Fig 8'}: {_eps_label(eps)}, t = {f['t']:.2f} (step {f['step']}), "
             f"N = {r['n']}\nf05 = {m['f05']:.3f}, f07 = {m['f07']:.3f}, dmin = {m['dmin']:.3g} Δp",
@@ -363,11 +368,7 @@ def fig_sphere(plt, sphere: dict, out: Path) -> None:
             vmax=1.2,
             linewidths=0,
         )
-        ax.set_aspect("equal")
-        ax.set_xlim(-lim, lim)
-        ax.set_ylim(-lim, lim)
-        ax.set_xlabel("x")
-        ax.set_ylabel("y")
+        _square_xy(ax, lim)
         ax.set_title(
             f"{_eps_label(eps)}, t = {f['t']:.2f} (step {f['step']}), N = {r['n']}"
             f", slab {int(slab.sum())}\n"
