@@ -50,6 +50,14 @@ FIGS = {
 }
 
 
+def _save(fig, path: Path) -> Path:
+    """Lay out, write at 110 dpi and close a figure."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _panel(ax, curves, hessian, k=K, exact=False):
     top = 0.0
     for i, (label, kw) in enumerate(curves):
@@ -85,10 +93,7 @@ def paper_figures(out: Path) -> list[Path]:
         for ax, hessian in zip(axes, disp.HESSIANS, strict=True):
             _panel(ax, curves, hessian, exact=name == "fig1")
         fig.suptitle(title + "; h = 1.3 dp unless stated", fontsize=10)
-        fig.tight_layout()
-        path = out / f"{name}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        path = _save(fig, out / f"{name}.png")
         paths.append(path)
     return paths
 
@@ -118,11 +123,7 @@ def transverse_figure(out: Path) -> Path:
         ax.set_ylim(-0.25, 1.1)
         ax.legend(fontsize=6.5, loc="upper right", ncol=2)
     fig.suptitle("Transverse branch (displacement normal to k): unstable at short wavelength", fontsize=10)
-    fig.tight_layout()
-    path = out / "transverse.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "transverse.png")
 
 
 def solver_figure(out: Path) -> Path:
@@ -151,11 +152,7 @@ def solver_figure(out: Path) -> Path:
         inset.tick_params(labelsize=5)
         inset.yaxis.get_offset_text().set_fontsize(5)
     fig.suptitle("Direct linearisation of the real solver decides: the directional form", fontsize=10)
-    fig.tight_layout()
-    path = out / "solver_vs_forms.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "solver_vs_forms.png")
 
 
 def dynamic_figure(out: Path) -> Path:
@@ -196,11 +193,7 @@ def dynamic_figure(out: Path) -> Path:
         fontsize=8,
     )
     ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    path = out / "dynamic_check.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "dynamic_check.png")
 
 
 def main() -> int:
