@@ -12,21 +12,41 @@ EOS_KINDS = ("tait", "linear")
 
 
 @wp.func
+def tait_state(rho: float, rho0: float, c0: float, gamma: float):
+    """Tait equation of state (2.2): (P, c_s) with one power of rho/rho0.
+
+    q = (rho/rho0)^(gamma-1), P = rho0 c0^2 / gamma ((rho/rho0) q - 1), c_s = c0 sqrt(q).
+    """
+    x = rho / rho0
+    q = wp.pow(x, gamma - 1.0)
+    return rho0 * c0 * c0 / gamma * (x * q - 1.0), c0 * wp.sqrt(q)
+
+
+@wp.func
 def tait_pressure(rho: float, rho0: float, c0: float, gamma: float):
-    """Tait equation of state (2.2)."""
-    return rho0 * c0 * c0 / gamma * (wp.pow(rho / rho0, gamma) - 1.0)
+    """P of (2.2)."""
+    p, c = tait_state(rho, rho0, c0, gamma)
+    return p
 
 
 @wp.func
 def tait_sound_speed(rho: float, rho0: float, c0: float, gamma: float):
     """Sound speed of (2.2): c_s = c0 (rho/rho0)^((gamma-1)/2)."""
-    return c0 * wp.pow(rho / rho0, 0.5 * (gamma - 1.0))
+    p, c = tait_state(rho, rho0, c0, gamma)
+    return c
+
+
+@wp.func
+def linear_state(rho: float, rho0: float, c0: float, gamma: float):
+    """Linear equation of state (4.1), (4.7): (P, c_s) = (c0^2 (rho - rho0), c0); ``gamma`` unused."""
+    return c0 * c0 * (rho - rho0), c0
 
 
 @wp.func
 def linear_pressure(rho: float, rho0: float, c0: float, gamma: float):
-    """Linear equation of state (4.1), (4.7); ``gamma`` unused (uniform signature)."""
-    return c0 * c0 * (rho - rho0)
+    """P of (4.1)."""
+    p, c = linear_state(rho, rho0, c0, gamma)
+    return p
 
 
 @wp.func
@@ -36,9 +56,9 @@ def linear_sound_speed(rho: float, rho0: float, c0: float, gamma: float):
 
 
 def eos_funcs(kind: str):
-    """(pressure, sound_speed) device functions for an EOS name."""
+    """(state, sound_speed) device functions for an EOS name; state(rho, rho0, c0, gamma) = (P, c_s)."""
     if kind == "tait":
-        return tait_pressure, tait_sound_speed
+        return tait_state, tait_sound_speed
     if kind == "linear":
-        return linear_pressure, linear_sound_speed
+        return linear_state, linear_sound_speed
     raise ValueError(f"unknown equation of state {kind!r}; accepted: {', '.join(EOS_KINDS)}")

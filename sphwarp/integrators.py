@@ -80,13 +80,6 @@ def lincomb(out, a, b, cb: float, c, cc: float) -> None:
     wp.launch(_lincomb, dim=out.shape[0], inputs=[out, a, b, float(cb), c, float(cc)], device=out.device)
 
 
-def copy(dst, src) -> None:
-    if isinstance(dst, np.ndarray):
-        dst[...] = src
-    else:
-        wp.copy(dst, src)
-
-
 def move(out, out_c, x, x_c, v, dv, cv: float, f, cf: float) -> None:
     """out = x + cv (v + dv) + cf f: a drift with velocity v plus the XSPH correction dv (or None).
 
@@ -118,14 +111,12 @@ def evaluate(sim, start: bool) -> None:
 
 def save_start(sim) -> None:
     """x0 (with its compensation xc0), v0 of every motion set and q0 of every density-like q = the
-    current state (the step's start)."""
-    for m in sim.motions():
-        copy(m.x0, m.x)
-        if m.xc is not None:
-            copy(m.xc0, m.xc)
-        copy(m.v0, m.v)
-    for q, q0, _, _ in sim.buf.density_like():
-        wp.copy(q0, q)
+    current state (the step's start).
+
+    By exchanging the arrays, not copying them: every integrator below then writes x, xc, v and
+    q afresh from the start state, never updating them in place first.
+    """
+    sim.swap_start()
 
 
 class PaperPC:
@@ -210,7 +201,7 @@ class LeapfrogPC:
             evaluate(sim, start=True)
         save_start(sim)  # the step's start state, kept for a rollback
         for m in sim.motions():
-            move(m.x, m.xc, m.x, m.xc, m.v0, m.W0, 0.5 * dt, m.F0, 0.0)  # r_1/2
+            move(m.x, m.xc, m.x0, m.xc0, m.v0, m.W0, 0.5 * dt, m.F0, 0.0)  # r_1/2
             lincomb(m.v, m.v0, m.F0, 0.5 * dt, m.F0, 0.0)
         for q, q0, dq0, _ in s.density_like():
             lincomb(q, q0, dq0, 0.5 * dt, dq0, 0.0)

@@ -79,14 +79,20 @@ def _build_list(
     wp.atomic_max(most, 0, c)
 
 
+@wp.func
+def flag_if_moved(x: wp.vec3, x_ref: wp.vec3, limit2: float, flag: wp.array(dtype=int)):
+    """Set flag[0] when a particle has moved further than sqrt(limit2) since the list was built."""
+    d = x - x_ref
+    if wp.dot(d, d) > limit2:  # rare: a plain store, no atomic traffic from every thread
+        flag[0] = 1
+
+
 @wp.kernel
 def _moved_beyond(
     x: wp.array(dtype=wp.vec3), x_ref: wp.array(dtype=wp.vec3), limit2: float, flag: wp.array(dtype=int)
 ):
     i = wp.tid()
-    d = x[i] - x_ref[i]
-    if wp.dot(d, d) > limit2:  # rare: a plain store, no atomic traffic from every thread
-        flag[0] = 1
+    flag_if_moved(x[i], x_ref[i], limit2, flag)
 
 
 @wp.func
@@ -101,11 +107,15 @@ class NeighborList:
     """Verlet neighbour list built from hash-grid queries (cell width = the list radius).
 
     The list holds every pair closer than ``radius`` = support x (1 + skin) when built; it stays
-    exact while support + 2 x (largest displacement since the build) <= radius, which
-    :meth:`ensure` checks with one device reduction per evaluation, rebuilding when needed.  So
-    the grid is rebuilt every few steps, not every evaluation, and the pair loop visits about
-    (1 + skin)^D times the true neighbours instead of the 3^D cells of a hash-grid query.
-    The capacity per particle grows on demand (clumped particles have more neighbours).
+    exact while support + 2 x (largest displacement since the build) <= radius.  So the grid is
+    rebuilt every few steps, not every evaluation, and the pair loop visits about (1 + skin)^D
+    times the true neighbours instead of the 3^D cells of a hash-grid query.  The capacity per
+    particle grows on demand (clumped particles have more neighbours).
+
+    The displacement check is one pass that sets ``moved[0]`` (:func:`flag_if_moved`): either
+    :meth:`ensure`'s own kernel, or fused into a pass the caller runs anyway (the simulation's
+    EOS pass) with :meth:`tolerance2` as the limit, followed by :meth:`request` and
+    :meth:`moved`.  The flag is cleared by every build, so it only ever needs setting.
     """
 
     def __init__(self, dim: int, lo, hi, support: float, n: int, device=None, skin: float = 0.15):
@@ -120,7 +130,13 @@ class NeighborList:
         self.nbrs = wp.zeros(1, dtype=int, device=self.device)
         self.x_ref = wp.zeros(1, dtype=wp.vec3, device=self.device)
         self._most = wp.zeros(1, dtype=int, device=self.device)
-        self._moved = wp.zeros(1, dtype=int, device=self.device)
+        self.moved_flag = wp.zeros(1, dtype=int, device=self.device)
+        # the flag's host copy: pinned, so reading it waits only for the pass that set it
+        self._moved_host = None
+        self._moved_event = None
+        if self.device.is_cuda:
+            self._moved_host = wp.zeros(1, dtype=int, device="cpu", pinned=True)
+            self._moved_event = wp.Event(self.device)
         self.radius = 0.0
         self.valid = False
         self.builds = 0
@@ -149,21 +165,44 @@ class NeighborList:
             self.capacity = int(math.ceil(1.25 * most)) + 1
             self.nbrs = wp.zeros(self.n * self.capacity, dtype=int, device=self.device)
         wp.copy(self.x_ref, x)
+        self.moved_flag.zero_()
         self.radius = float(radius)
         self.valid = True
         self.builds += 1
 
+    def tolerance2(self, support: float) -> float | None:
+        """Squared displacement the list tolerates for ``support``; None if it must be rebuilt."""
+        if not self.valid or support > self.radius:
+            return None
+        limit = 0.5 * (self.radius - support)
+        return limit * limit
+
+    def request(self) -> None:
+        """Start copying the moved flag to the host (after the pass that checks it is launched)."""
+        if self._moved_host is not None:
+            wp.copy(self._moved_host, self.moved_flag)
+            wp.record_event(self._moved_event)
+
+    def moved(self) -> bool:
+        """Whether the last check found a particle outside the tolerance (waits for that check)."""
+        if self._moved_host is None:
+            return bool(self.moved_flag.numpy()[0])
+        wp.synchronize_event(self._moved_event)
+        return bool(self._moved_host.numpy()[0])
+
+    def rebuild(self, x: wp.array, support: float) -> None:
+        self.build(x, support * (1.0 + self.skin))
+
     def ensure(self, x: wp.array, support: float) -> None:
         """Make the list cover every pair closer than ``support`` at positions ``x``."""
-        if self.valid and support <= self.radius:
-            limit = 0.5 * (self.radius - support)  # largest displacement the list tolerates
-            self._moved.zero_()
-            wp.launch(
-                _moved_beyond, self.n, inputs=[x, self.x_ref, limit * limit, self._moved], device=self.device
-            )
-            if int(self._moved.numpy()[0]) == 0:
+        limit2 = self.tolerance2(support)
+        if limit2 is not None:
+            inputs = [x, self.x_ref, limit2, self.moved_flag]
+            wp.launch(_moved_beyond, self.n, inputs=inputs, device=self.device)
+            self.request()
+            if not self.moved():
                 return
-        self.build(x, support * (1.0 + self.skin))
+        self.rebuild(x, support)
 
 
 @wp.kernel

@@ -30,7 +30,7 @@ from .equations import (
     xsph_term,
 )
 from .kernels import cubic_dwdr, cubic_w_dwdr
-from .neighbors import list_index
+from .neighbors import flag_if_moved, list_index
 from .particles import WALL
 
 wp.set_module_options({"enable_backward": False})
@@ -60,7 +60,9 @@ def eos_kernel(kind: str, boundary: bool = False):
     """Kernel filling P and the packed neighbour data aux = (m, rho, P/rho^2, c_s) per particle.
 
     One pass evaluates the EOS (2.2) or (4.1) once per particle; packing what the pair loop
-    reads of a neighbour into one vec4 makes that one load instead of four.
+    reads of a neighbour into one vec4 makes that one load instead of four.  With
+    ``limit2 >= 0`` the same pass does the Verlet list's displacement check
+    (:func:`sphwarp.neighbors.flag_if_moved` against ``x_ref``), which saves a pass over x.
 
     With ``boundary``, a wall or rigid-body particle's density is kept >= rho0 (written back to
     the state): a boundary particle the fluid has left would otherwise go below rho0, and its
@@ -70,28 +72,35 @@ def eos_kernel(kind: str, boundary: bool = False):
     key = (kind, boundary)
     if key in _EOS_CACHE:
         return _EOS_CACHE[key]
-    pressure, sound_speed = eos_funcs(kind)
+    state, _ = eos_funcs(kind)
 
     @wp.kernel(module="unique", enable_backward=False)
     def eos_pass(
+        offset: int,
         rho: wp.array(dtype=float),
         m: wp.array(dtype=float),
         kind: wp.array(dtype=int),
         rho0: float,
         c0: float,
         gamma: float,
+        x: wp.array(dtype=wp.vec3),
+        x_ref: wp.array(dtype=wp.vec3),
+        limit2: float,
+        moved: wp.array(dtype=int),
         p: wp.array(dtype=float),
         aux: wp.array(dtype=wp.vec4),
     ):
-        i = wp.tid()
+        i = offset + wp.tid()  # offset: this launch's share of the particles (CPU threads)
+        if limit2 >= 0.0:
+            flag_if_moved(x[i], x_ref[i], limit2, moved)
         r = rho[i]
         if wp.static(boundary):
             if kind[i] != 0 and r < rho0:
                 r = rho0
                 rho[i] = r
-        pi = pressure(r, rho0, c0, gamma)
+        pi, ci = state(r, rho0, c0, gamma)
         p[i] = pi
-        aux[i] = wp.vec4(m[i], r, pi / (r * r), sound_speed(r, rho0, c0, gamma))
+        aux[i] = wp.vec4(m[i], r, pi / (r * r), ci)
 
     _EOS_CACHE[key] = eos_pass
     return eos_pass

@@ -198,6 +198,10 @@ class RigidBodies:
     def swap(self) -> None:
         self.A0, self.A = self.A, self.A0
 
+    def swap_start(self) -> None:
+        self.q0, self.q = self.q, self.q0
+        self.u0, self.u = self.u, self.u0
+
     def bottom(self) -> np.ndarray:
         """Lowest point of each (box-shaped) body (:func:`box_bottom`)."""
         return box_bottom(self.q[:, 1], self.q[:, 2], self.half_size)

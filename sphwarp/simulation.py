@@ -18,7 +18,7 @@ import warp as wp
 from . import integrators
 from .config import BOUNDARY_BUILDERS, Config, load_scene
 from .kernels import cubic_w_np, kernel_norm
-from .neighbors import NeighborList
+from .neighbors import NeighborGrid, NeighborList
 from .rhs import Features, eos_kernel, fluid_rhs_kernel, signal_kernel, solid_stress_kernel
 from .rigid import RigidBodies, update_body_maps
 
@@ -115,6 +115,15 @@ class Buffers:
         # body code (fluid, wall, rigid body k) of the particle in each slot, for boundary scenes
         self.kind = wp.zeros(n if boundary else 1, dtype=int, device=device)
 
+    def swap_start(self) -> None:
+        """The state becomes the step's start state (x0, xc0, v0, rho0, S0); x etc. become work space."""
+        self.x0, self.x = self.x, self.x0
+        self.xc0, self.xc = self.xc, self.xc0
+        self.v0, self.v = self.v, self.v0
+        self.rho0, self.rho = self.rho, self.rho0
+        if self.solid:
+            self.S0, self.S = self.S, self.S0
+
     def swap_derivatives(self) -> None:
         self.F0, self.F = self.F, self.F0
         self.D0, self.D = self.D, self.D0
@@ -151,6 +160,7 @@ class Simulation:
         config: Config,
         device: str | None = None,
         sort_every: int = 25,
+        sort_cell: float = 2.0,
         block_dim: int = 256,
         threads: int | None = None,
     ):
@@ -189,9 +199,11 @@ class Simulation:
         self.last_dt = 0.0
         x0 = self.initial.x
         pad = 4.0 * config.h
-        self.nlist = NeighborList(
-            self.dim, x0.min(axis=0) - pad, x0.max(axis=0) + pad, 2.0 * config.h, self.n, self.device
-        )
+        lo, hi = x0.min(axis=0) - pad, x0.max(axis=0) + pad
+        self.nlist = NeighborList(self.dim, lo, hi, 2.0 * config.h, self.n, self.device)
+        # the cell sort's own grid: its cells set the memory order, finer than the list's
+        self.sort_cell = sort_cell
+        self._sort_grid = NeighborGrid(self.dim, lo, hi, sort_cell * config.h, self.device)
         self._health_bounds()
         self.reset()
         self.dt_limit0 = self.dt_limit()
@@ -251,6 +263,12 @@ class Simulation:
             out.append(Motion(r.q, r.q0, None, None, r.u, r.u0, r.A0, r.A, None, None))
         return out
 
+    def swap_start(self) -> None:
+        """The state becomes the step's start state (particles and bodies); see integrators.save_start."""
+        self.buf.swap_start()
+        if self.rigid is not None:
+            self.rigid.swap_start()
+
     def swap_derivatives(self) -> None:
         """The predicted-state derivatives become the next step's start ones (particles and bodies)."""
         self.buf.swap_derivatives()
@@ -290,7 +308,7 @@ class Simulation:
     def pressures(self) -> np.ndarray:
         """P from the current densities (the EOS pass is run afresh)."""
         b = self.buf
-        self._eos_pass(b.rho)
+        self._eos_pass(b.rho, b.x)
         return self._host(b.p)
 
     def set_state(self, x=None, v=None, rho=None, m=None, S=None) -> None:
@@ -362,26 +380,47 @@ class Simulation:
             self.rigid.pose(x, v)
         if self.config.h_mode == "follow":
             self._follow_expansion(x, rho)
-        if self.config.neighbour_search == "verlet":
-            self.nlist.ensure(x, 2.0 * self.h)
+        nl, support = self.nlist, 2.0 * self.h
+        limit2 = None
+        if self.config.neighbour_search != "verlet":
+            nl.grid.build(x, support)
         else:
-            self.nlist.grid.build(x, 2.0 * self.h)
-        self._eos_pass(rho)
-        if self.buf.solid:
-            self._solid_pass(x, v, S, dS)
-        self._interact(x, v, F, D, W)
+            limit2 = nl.tolerance2(support)
+            if limit2 is None:
+                nl.rebuild(x, support)
+        self._eos_pass(rho, x, limit2)  # also checks the list, when it was not just built
+        # On a GPU the pair passes are launched before the check's answer arrives (so the device
+        # never waits for the host); if a particle has moved too far, the list is rebuilt and
+        # they run again, overwriting every output.  The CPU reads the answer first.
+        speculate = limit2 is not None and self.device.is_cuda
+        if limit2 is not None:
+            nl.request()
+            if not speculate and nl.moved():
+                nl.rebuild(x, support)
+        self._pair_passes(x, v, F, D, W, S, dS)
+        if speculate and nl.moved():
+            nl.rebuild(x, support)
+            self._pair_passes(x, v, F, D, W, S, dS)
         if self.rigid is not None:
             self.rigid.accelerations(x, self.buf.m, F, self.rigid.A if A is None else A)
 
-    def _eos_pass(self, rho: wp.array) -> None:
+    def _pair_passes(self, x, v, F, D, W, S, dS) -> None:
+        if self.buf.solid:
+            self._solid_pass(x, v, S, dS)
+        self._interact(x, v, F, D, W)
+
+    def _eos_pass(self, rho: wp.array, x: wp.array, limit2: float | None = None) -> None:
+        """The EOS pass; with ``limit2``, also the Verlet list's displacement check at ``x``."""
         c = self.config
         b = self.buf
-        wp.launch(
-            self._eos,
-            self.n,
-            inputs=[rho, b.m, b.kind, c.rho0, c.c0, c.gamma, b.p, b.aux],
-            device=self.device,
-        )
+        nl = self.nlist
+        check = [x, nl.x_ref, -1.0 if limit2 is None else limit2, nl.moved_flag]
+        args = [rho, b.m, b.kind, c.rho0, c.c0, c.gamma, *check, b.p, b.aux]
+
+        def launch(lo: int, hi: int) -> None:
+            wp.launch(self._eos, hi - lo, inputs=[lo, *args], device=self.device)
+
+        self._split(launch)  # compute-bound (a power per particle): worth both CPU threads
 
     def _split(self, launch: Callable[[int, int], None]) -> None:
         """Run ``launch(lo, hi)`` over the particles, split over the CPU threads when there are several."""
@@ -479,8 +518,8 @@ class Simulation:
         Physics is unchanged up to summation order; :meth:`positions` etc. undo the order.
         """
         b = self.buf
-        grid = self.nlist.grid
-        grid.build(b.x, 2.0 * self.h)
+        grid = self._sort_grid
+        grid.build(b.x, self.sort_cell * self.h)
         gid = wp.uint64(grid.id)
         pairs = [(b.x, b.x0), (b.xc, b.xc0), (b.v, b.v0), (b.rho, b.rho0), (b.m, b.m_tmp)]
         pairs.append((b.perm, b.perm_tmp))

@@ -12,7 +12,15 @@ import numpy as np
 import pytest
 import warp as wp
 
-from sphwarp.eos import eos_funcs, linear_pressure, linear_sound_speed, tait_pressure, tait_sound_speed
+from sphwarp.eos import (
+    eos_funcs,
+    linear_pressure,
+    linear_sound_speed,
+    linear_state,
+    tait_pressure,
+    tait_sound_speed,
+    tait_state,
+)
 from sphwarp.equations import tensile_factor, tensile_factor_int
 from sphwarp.kernels import SIGMA, cubic_dwdr, cubic_dwdr_np, cubic_w, cubic_w_dwdr, cubic_w_np, kernel_norm
 
@@ -251,7 +259,7 @@ def test_linear_eos(rho0, c0, device):
 
 
 def test_eos_dispatch():
-    assert eos_funcs("tait") == (tait_pressure, tait_sound_speed)
-    assert eos_funcs("linear") == (linear_pressure, linear_sound_speed)
+    assert eos_funcs("tait") == (tait_state, tait_sound_speed)
+    assert eos_funcs("linear") == (linear_state, linear_sound_speed)
     with pytest.raises(ValueError):
         eos_funcs("ideal_gas")

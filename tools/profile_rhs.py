@@ -33,7 +33,7 @@ def profile(n: int, device: str, sort_every: int, block_dim: int = 256) -> dict:
         sim.nlist.ensure(b.x, 2.0 * sim.h)
 
     def eos():
-        sim._eos_pass(b.rho)
+        sim._eos_pass(b.rho, b.x)
 
     def interact():
         sim._interact(b.x, b.v, b.F, b.D, b.W)

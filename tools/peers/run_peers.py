@@ -86,7 +86,8 @@ def main() -> None:
     omp = {"OMP_WAIT_POLICY": a.omp_wait} if a.omp_wait else {}
     cases = []
     if "sphwarp" in a.only:
-        bench = [py, "-m", "sphwarp", "bench", "--n", n, "--json", "--no-startup"]
+        bench = [py, "-m", "sphwarp", "bench", "--n", n, "--json", "--no-startup", "--cases", "disk"]
+        bench += ["--baseline-n", "0"]
         lattice = [py, case, "lattice", "--n", n, "--json", "--threads"]
         cases += [
             ("sphwarp bench (lattice)", "2", bench, "bench", None, None),
@@ -124,7 +125,7 @@ def main() -> None:
             if res is None:
                 got = [{"us": None, "error": err}]
             elif key == "bench":
-                r = res[0] if isinstance(res, list) else res
+                r = res["rows"][0] if isinstance(res, dict) and "rows" in res else res
                 got = [{"n": r["n"], "us": 1e-3 * r["ns_per_particle_step"]}]
             elif key == "numpy":
                 got = [{"n": res["n"], "us": res["numpy_ckdtree_us_per_particle_step"]}]
