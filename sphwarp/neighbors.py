@@ -56,6 +56,7 @@ def _build_list(
     grid: wp.uint64,
     x: wp.array(dtype=wp.vec3),
     radius: float,
+    half: int,
     capacity: int,
     col_major: int,
     counts: wp.array(dtype=int),
@@ -68,7 +69,7 @@ def _build_list(
     c = int(0)
     for b in wp.hash_grid_query(grid, xa, radius):
         d = xa - x[b]
-        if b != a and wp.dot(d, d) < radius * radius:
+        if (b > a or (half == 0 and b != a)) and wp.dot(d, d) < radius * radius:
             if c < capacity:
                 k = a * capacity + c
                 if col_major != 0:
@@ -110,7 +111,8 @@ class NeighborList:
     exact while support + 2 x (largest displacement since the build) <= radius.  So the grid is
     rebuilt every few steps, not every evaluation, and the pair loop visits about (1 + skin)^D
     times the true neighbours instead of the 3^D cells of a hash-grid query.  The capacity per
-    particle grows on demand (clumped particles have more neighbours).
+    particle grows on demand (clumped particles have more neighbours).  A ``half`` list holds each
+    pair once, as b > a in a's row (for pair loops that give b its share themselves).
 
     The displacement check is one pass that sets ``moved[0]`` (:func:`flag_if_moved`): either
     :meth:`ensure`'s own kernel, or fused into a pass the caller runs anyway (the simulation's
@@ -118,9 +120,12 @@ class NeighborList:
     :meth:`moved`.  The flag is cleared by every build, so it only ever needs setting.
     """
 
-    def __init__(self, dim: int, lo, hi, support: float, n: int, device=None, skin: float = 0.15):
+    def __init__(
+        self, dim: int, lo, hi, support: float, n: int, device=None, skin: float = 0.15, half: bool = False
+    ):
         self.device = wp.get_device(device)
         self.skin = skin
+        self.half = half
         self.n = n
         self.grid = NeighborGrid(dim, lo, hi, support * (1.0 + skin), device=self.device)
         self.col_major = 0 if self.device.is_cpu else 1
@@ -155,8 +160,8 @@ class NeighborList:
             wp.launch(
                 _build_list,
                 self.n,
-                inputs=[self.grid.id, x, radius, self.capacity, self.col_major, self.counts, self.nbrs]
-                + [self._most],
+                inputs=[self.grid.id, x, radius, int(self.half), self.capacity, self.col_major, self.counts]
+                + [self.nbrs, self._most],
                 device=self.device,
             )
             most = int(self._most.numpy()[0])

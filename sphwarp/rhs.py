@@ -50,6 +50,7 @@ class Features:
     solid: bool = False  # elastic solid (4.6)-(4.13): stress tensors from solid_stress_kernel
     dim: int = 0  # solid only: the dimension (picks the principal-frame rule of the artificial stress)
     boundary: bool = False  # walls and rigid bodies of dynamic boundary particles (kind array)
+    half: bool = False  # each pair once, from a half Verlet list (CPU): see fluid_rhs_kernel
 
 
 _EOS_CACHE: dict = {}
@@ -122,9 +123,16 @@ def fluid_rhs_kernel(f: Features):
     the tank.  A wall particle gets dv/dt = 0 and no XSPH (it never moves); a rigid particle gets
     the pair acceleration alone, which :mod:`sphwarp.rigid` sums into its body's force and torque.
     Only fluid feels the body force g.
+
+    Half lists (``f.half``, the CPU's choice): the list holds each pair once (b > a), and the pair's
+    share for b follows from a's by the symmetry of every term (Newton's third law for (2.1),
+    m_a/m_b times a's share for (3.2) and (4.14), with the sign of v_ab or grad W): half the pair
+    evaluations.  Shares are summed into ``parts`` rows, one per CPU thread (threads never write
+    the same row), and :func:`finish_kernel` adds the rows up into dv/dt, d rho/dt and XSPH.
     """
     if f in _RHS_CACHE:
         return _RHS_CACHE[f]
+    finish = finish_particle(f)
     f_n = tensile_factor_int(f.n_int) if f.n_int > 0 else tensile_factor
 
     @wp.func
@@ -216,6 +224,10 @@ def fluid_rhs_kernel(f: Features):
         g: wp.vec3,
         sig: wp.array(dtype=wp.mat33),
         rart: wp.array(dtype=wp.mat33),
+        slot: int,
+        f_parts: wp.array2d(dtype=wp.vec3),
+        d_parts: wp.array2d(dtype=float),
+        x_parts: wp.array2d(dtype=wp.vec3),
         dvdt: wp.array(dtype=wp.vec3),
         drhodt: wp.array(dtype=float),
         dxsph: wp.array(dtype=wp.vec3),
@@ -249,12 +261,19 @@ def fluid_rhs_kernel(f: Features):
                     if k_a != 0 and kind[b] == k_a:
                         r2 = support2  # one boundary body: no self-interaction
                 if r2 < support2 and r2 > 0.0:
-                    da, dr, dx = pair(r_ab, r2, va, rho_a, pr2_a, c_a, v[b], aux[b],
+                    aux_b = aux[b]
+                    da, dr, dx = pair(r_ab, r2, va, rho_a, pr2_a, c_a, v[b], aux_b,
                                       h, norm, inv_w_dp, eps, n, pos_rule, alpha, beta,
                                       b, sig, rart, sig_a, r_a)  # fmt: skip
                     acc += da
                     drho += dr
                     xs += dx
+                    if wp.static(f.half):  # b's share: -m_a/m_b da, m_a/m_b dr, -m_a/m_b dx
+                        k = aux_a[0] / aux_b[0]
+                        f_parts[slot, b] = f_parts[slot, b] - k * da
+                        d_parts[slot, b] = d_parts[slot, b] + k * dr
+                        if wp.static(f.xsph):
+                            x_parts[slot, b] = x_parts[slot, b] - k * dx
         else:
             for b in wp.hash_grid_query(grid, xa, 2.0 * h):
                 r_ab = xa - x[b]
@@ -269,6 +288,35 @@ def fluid_rhs_kernel(f: Features):
                     acc += da
                     drho += dr
                     xs += dx
+        if wp.static(f.half):
+            f_parts[slot, a] = f_parts[slot, a] + acc
+            d_parts[slot, a] = d_parts[slot, a] + drho
+            if wp.static(f.xsph):
+                x_parts[slot, a] = x_parts[slot, a] + xs
+        else:
+            finish(a, acc, drho, xs, k_a, g, xsph_eps, dvdt, drhodt, dxsph)
+
+    _RHS_CACHE[f] = fluid_rhs
+    return fluid_rhs
+
+
+def finish_particle(f: Features):
+    """The per-particle end of the fluid right-hand side: the body force g on fluid only, no
+    acceleration for a wall particle, no XSPH for boundary particles; then the outputs."""
+
+    @wp.func
+    def finish(
+        a: int,
+        acc: wp.vec3,
+        drho: float,
+        xs: wp.vec3,
+        k_a: int,
+        g: wp.vec3,
+        xsph_eps: float,
+        dvdt: wp.array(dtype=wp.vec3),
+        drhodt: wp.array(dtype=float),
+        dxsph: wp.array(dtype=wp.vec3),
+    ):
         if wp.static(f.body_force):
             if k_a == 0:
                 acc += g
@@ -282,8 +330,46 @@ def fluid_rhs_kernel(f: Features):
         if wp.static(f.xsph):
             dxsph[a] = xsph_eps * xs
 
-    _RHS_CACHE[f] = fluid_rhs
-    return fluid_rhs
+    return finish
+
+
+_FINISH_CACHE: dict = {}
+
+
+def finish_kernel(f: Features):
+    """Half lists: sum the per-thread rows of shares into dv/dt, d rho/dt and XSPH (then finish)."""
+    if f in _FINISH_CACHE:
+        return _FINISH_CACHE[f]
+    finish = finish_particle(f)
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def finish_parts(
+        f_parts: wp.array2d(dtype=wp.vec3),
+        d_parts: wp.array2d(dtype=float),
+        x_parts: wp.array2d(dtype=wp.vec3),
+        kind: wp.array(dtype=int),
+        g: wp.vec3,
+        xsph_eps: float,
+        dvdt: wp.array(dtype=wp.vec3),
+        drhodt: wp.array(dtype=float),
+        dxsph: wp.array(dtype=wp.vec3),
+    ):
+        a = wp.tid()
+        acc = wp.vec3(0.0)
+        drho = float(0.0)
+        xs = wp.vec3(0.0)
+        for t in range(f_parts.shape[0]):
+            acc += f_parts[t, a]
+            drho += d_parts[t, a]
+            if wp.static(f.xsph):
+                xs += x_parts[t, a]
+        k_a = int(0)
+        if wp.static(f.boundary):
+            k_a = kind[a]
+        finish(a, acc, drho, xs, k_a, g, xsph_eps, dvdt, drhodt, dxsph)
+
+    _FINISH_CACHE[f] = finish_parts
+    return finish_parts
 
 
 _SOLID_CACHE: dict = {}

@@ -19,7 +19,7 @@ from . import integrators
 from .config import BOUNDARY_BUILDERS, Config, load_scene
 from .kernels import cubic_w_np, kernel_norm
 from .neighbors import NeighborGrid, NeighborList
-from .rhs import Features, eos_kernel, fluid_rhs_kernel, signal_kernel, solid_stress_kernel
+from .rhs import Features, eos_kernel, finish_kernel, fluid_rhs_kernel, signal_kernel, solid_stress_kernel
 from .rigid import RigidBodies, update_body_maps
 
 wp.set_module_options({"enable_backward": False})
@@ -35,9 +35,14 @@ def default_device() -> str:
     return "cuda:0" if wp.is_cuda_available() else "cpu"
 
 
-def features_for(c: Config, eps: float | None = None) -> Features:
-    """The terms a configuration needs (a term whose coefficients are all zero is not computed)."""
+def features_for(c: Config, eps: float | None = None, half: bool = False) -> Features:
+    """The terms a configuration needs (a term whose coefficients are all zero is not computed).
+
+    ``half``: a fluid's pair loop takes each pair once from a half Verlet list (the CPU's default;
+    a GPU gathers over full lists instead, with no scattered writes).
+    """
     eps = c.eps if eps is None else eps
+    verlet = c.neighbour_search == "verlet"
     return Features(
         viscosity=c.alpha > 0.0 or c.beta > 0.0,
         visc_all_pairs=c.visc_all_pairs,
@@ -45,10 +50,11 @@ def features_for(c: Config, eps: float | None = None) -> Features:
         xsph=c.xsph,
         body_force=any(gk != 0.0 for gk in c.g),
         n_int=int(c.n) if float(c.n).is_integer() and 1 <= c.n <= 16 else 0,
-        verlet=c.neighbour_search == "verlet",
+        verlet=verlet,
         solid=c.solid,
         dim=c.dim if c.solid else 0,
         boundary=c.builder in BOUNDARY_BUILDERS,
+        half=half and verlet and not c.solid,
     )
 
 
@@ -161,6 +167,7 @@ class Simulation:
         device: str | None = None,
         sort_every: int = 25,
         sort_cell: float = 2.0,
+        half_lists: bool | None = None,
         block_dim: int = 256,
         threads: int | None = None,
     ):
@@ -181,6 +188,8 @@ class Simulation:
             if self.initial.rigid:
                 self.rigid = RigidBodies(self.initial, config.g, self.device)
         self.eps = float(config.eps)
+        # each pair once (half Verlet lists; fluids only): the CPU's default, not a GPU's
+        self.half_lists = self.device.is_cpu if half_lists is None else bool(half_lists)
         self.sort_every = sort_every
         self.block_dim = block_dim  # CUDA threads per block of the pair loop
         # CPU threads for the pair loop: by default all cores (up to 8) for sets large enough to pay
@@ -188,6 +197,7 @@ class Simulation:
             threads = min(os.cpu_count() or 1, 8) if self.initial.n >= 8192 else 1
         self.threads = threads if self.device.is_cpu else 1
         self._pool = None
+        self._bounds = [int(k) for k in np.linspace(0, self.n, self.threads + 1)]  # _split's ranges
         if self.threads > 1:
             self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="sphwarp")
         self.integrator = integrators.make_integrator(config.integrator, config.pc_evals)
@@ -200,7 +210,15 @@ class Simulation:
         x0 = self.initial.x
         pad = 4.0 * config.h
         lo, hi = x0.min(axis=0) - pad, x0.max(axis=0) + pad
-        self.nlist = NeighborList(self.dim, lo, hi, 2.0 * config.h, self.n, self.device)
+        half = self.features.half
+        self.nlist = NeighborList(self.dim, lo, hi, 2.0 * config.h, self.n, self.device, half=half)
+        # half lists: each CPU thread sums pair shares into its own row (rhs.fluid_rhs_kernel)
+        rows, xsph_n = (self.threads, self.n), (self.threads, self.n if config.xsph else 1)
+        self._parts = (
+            wp.zeros(rows if half else (1, 1), dtype=wp.vec3, device=self.device),
+            wp.zeros(rows if half else (1, 1), dtype=float, device=self.device),
+            wp.zeros(xsph_n if half else (1, 1), dtype=wp.vec3, device=self.device),
+        )
         # the cell sort's own grid: its cells set the memory order, finer than the list's
         self.sort_cell = sort_cell
         self._sort_grid = NeighborGrid(self.dim, lo, hi, sort_cell * config.h, self.device)
@@ -351,7 +369,11 @@ class Simulation:
 
     @property
     def features(self) -> Features:
-        return features_for(self.config, self.eps)
+        return self.features_at(self.eps)
+
+    def features_at(self, eps: float) -> Features:
+        """The kernel variant this simulation runs at the artificial-pressure ``eps``."""
+        return features_for(self.config, eps, self.half_lists)
 
     # -- right-hand side -----------------------------------------------------------------------
     def _follow_expansion(self, x: wp.array, rho: wp.array) -> None:
@@ -427,9 +449,13 @@ class Simulation:
         if self._pool is None:
             launch(0, self.n)
             return
-        bounds = np.linspace(0, self.n, self.threads + 1).astype(int)
-        for f in [self._pool.submit(launch, lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]:
+        b = self._bounds
+        for f in [self._pool.submit(launch, lo, hi) for lo, hi in zip(b[:-1], b[1:], strict=True)]:
             f.result()
+
+    def _slot(self, lo: int) -> int:
+        """Which of :meth:`_split`'s launches starts at particle ``lo`` (its thread's row of shares)."""
+        return self._bounds.index(lo)
 
     def _solid_pass(self, x, v, S, dS) -> None:
         """Velocity gradient, dS/dt (4.8), sigma/rho^2 and the artificial stress R (4.12) per particle."""
@@ -463,8 +489,10 @@ class Simulation:
         """The pair loop alone (grid and EOS pass already done for this state).
 
         On the CPU, Warp runs a launch on one thread and releases the GIL, so large sets are split
-        into ``threads`` launches over disjoint particle ranges run concurrently (same results:
-        every particle's sum is computed by one thread in the same order).
+        into ``threads`` launches over disjoint particle ranges run concurrently.  With full lists
+        (GPU) every particle's sum is computed by one thread in the same order; with the CPU's half
+        lists each thread sums its pairs' shares into its own row of ``_parts``, and one more pass
+        adds the rows up (the result depends on the thread count at round-off level only).
         """
         c = self.config
         h = self.h
@@ -474,18 +502,26 @@ class Simulation:
         nl = self.nlist
         args = [x, v, self.buf.aux, self.buf.kind, h, norm, inv_w_dp, self.eps, c.n, int(c.pos_rule)]
         args += [c.alpha, c.beta]
-        args += [c.xsph_eps, self._g, self.buf.sig, self.buf.rart, F, D, W]
+        args += [c.xsph_eps, self._g, self.buf.sig, self.buf.rart]
+        half = self.features.half
+        if half:
+            for part in self._parts:
+                part.zero_()
 
         def launch(lo: int, hi: int) -> None:
             wp.launch(
                 kernel,
                 hi - lo,
-                inputs=[nl.grid.id, nl.counts, nl.nbrs, nl.capacity, nl.col_major, lo, *args],
+                inputs=[nl.grid.id, nl.counts, nl.nbrs, nl.capacity, nl.col_major, lo, *args]
+                + [self._slot(lo), *self._parts, F, D, W],
                 device=self.device,
                 block_dim=self.block_dim,
             )
 
         self._split(launch)
+        if half:
+            inputs = [*self._parts, self.buf.kind, self._g, c.xsph_eps, F, D, W]
+            wp.launch(finish_kernel(self.features), self.n, inputs=inputs, device=self.device)
 
     def xsph(self, W: wp.array):
         """The XSPH correction array for a drift, or None when the scene does not use XSPH."""

@@ -374,12 +374,13 @@ class Viewer(_Waits):
         """Compile and load the pair-loop kernels with the artificial term on and off."""
         import warp as wp
 
-        from .rhs import fluid_rhs_kernel
-        from .simulation import features_for
+        from .rhs import finish_kernel, fluid_rhs_kernel
 
         for eps in (0.0, 1.0):
-            kernel = fluid_rhs_kernel(features_for(self.sim.config, eps))
-            wp.load_module(kernel.module, device=self.sim.device)
+            f = self.sim.features_at(eps)
+            kernels = [fluid_rhs_kernel(f)] + ([finish_kernel(f)] if f.half else [])
+            for kernel in kernels:
+                wp.load_module(kernel.module, device=self.sim.device)
 
     # -- commands (run on the simulation thread, between steps) ----------------------------------
     def _command(self, fn: Callable[[], None]) -> None:

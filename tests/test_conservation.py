@@ -183,15 +183,56 @@ def test_set_state_after_sorting_round_trips(make_sim):
 
 
 def test_threaded_pair_loop_is_identical(device):
-    """Splitting the CPU pair loop over threads changes nothing, bit for bit."""
+    """Splitting the CPU pair loop over threads changes nothing, bit for bit, with full lists (each
+    particle's sum in one thread); with half lists (each thread's shares in its own row) only at
+    round-off level."""
     from sphwarp import Simulation
 
-    runs = [Simulation.from_scene("disk", {"noise": 0.3}, device=device, threads=t) for t in (1, 2, 3)]
-    for sim in runs:
-        sim.run(steps=20)
-    for sim in runs[1:]:
-        np.testing.assert_array_equal(sim.positions(), runs[0].positions())
-        np.testing.assert_array_equal(sim.densities(), runs[0].densities())
+    for half in (False, True):
+        runs = [
+            Simulation.from_scene("disk", {"noise": 0.3}, device=device, threads=t, half_lists=half)
+            for t in (1, 2, 3)
+        ]
+        for sim in runs:
+            sim.run(steps=20)
+        for sim in runs[1:]:
+            if half:
+                np.testing.assert_allclose(sim.positions(), runs[0].positions(), rtol=0, atol=1e-5 * sim.dp)
+                np.testing.assert_allclose(sim.densities(), runs[0].densities(), rtol=1e-5)
+            else:
+                np.testing.assert_array_equal(sim.positions(), runs[0].positions())
+                np.testing.assert_array_equal(sim.densities(), runs[0].densities())
+
+
+@pytest.mark.parametrize(
+    "scene, overrides",
+    [
+        ("disk", {"noise": 0.3, "xsph": True}),
+        ("box_tank", {"dp": 0.02, "box_bottom": 0.16}),
+    ],
+)
+def test_half_lists_match_full_lists(device, scene, overrides):
+    """Each pair once (half list, b's share from a's by symmetry) = every pair from both sides:
+    dv/dt, d rho/dt and XSPH agree to float32 round-off on a disordered state, with walls and a box."""
+    from sphwarp import Simulation, integrators
+
+    sims = [Simulation.from_scene(scene, overrides, device=device, half_lists=h, threads=2) for h in (0, 1)]
+    rng = np.random.default_rng(5)
+    v = 0.05 * sims[0].config.c0 * rng.standard_normal((sims[0].n, sims[0].dim))
+    rho = sims[0].config.rho0 * (1.0 + 0.01 * rng.standard_normal(sims[0].n))
+    out = []
+    for sim in sims:
+        sim.set_state(v=v, rho=rho)
+        integrators.evaluate(sim, start=True)
+        b = sim.buf
+        out.append([sim._host(b.F0), sim._host(b.D0)] + ([sim._host(b.W0)] if sim.config.xsph else []))
+    assert sims[1].nlist.half and not sims[0].nlist.half
+    pairs = [int(sim.nlist.counts.numpy().sum()) for sim in sims]
+    assert 2 * pairs[1] == pairs[0]  # each pair once
+    for full, half in zip(*out, strict=True):
+        scale = np.max(np.abs(full))
+        assert scale > 0
+        np.testing.assert_allclose(half, full, rtol=0, atol=1e-5 * scale)
 
 
 def test_grid_and_verlet_neighbour_search_agree(device):

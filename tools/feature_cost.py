@@ -4,9 +4,10 @@ scene does not need).
     python tools/feature_cost.py [--n 40000] [--device cpu] [--json]
 
 Runs the disk lattice at N particles with the terms switched on one at a time (viscosity,
-artificial pressure, the 0.01 rule, XSPH, body force) and all together, and the rings (elastic
-stress + artificial stress); prints ms per step and, for each configuration run in a fresh
-process, how many Warp modules it loaded (a scene never loads kernels of terms it does not use).
+artificial pressure, the 0.01 rule, XSPH, body force) and all together, the rings (elastic
+stress + artificial stress) and the tank of walls without and with the rigid box; prints ms per
+step and, for each configuration run in a fresh process, how many Warp modules it loaded (a
+scene never loads kernels of terms it does not use).
 """
 
 from __future__ import annotations
@@ -69,6 +70,10 @@ def main() -> None:
     rows.append(
         {"config": "rings: elastic + art. stress", "scene": "rings", **probe("rings", 0, {}, a.device)}
     )
+    # walls and a rigid body: the tank scene (its own fluid terms: viscosity, gravity), without and
+    # with the box, so the second row's extra is the rigid body alone
+    for label, ov in (("tank: walls, still water", {"box": False}), ("tank: walls + rigid box", {})):
+        rows.append({"config": label, "scene": "box_tank", **probe("box_tank", 0, ov, a.device)})
     base = rows[0]["ms_per_step"] / rows[0]["n"]
     head = f"{'configuration':34s} {'N':>7s} {'ms/step':>9s} {'x bare':>7s} {'modules':>8s}"
     print(head + "  solid kernels loaded")
