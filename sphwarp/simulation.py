@@ -18,7 +18,7 @@ import warp as wp
 from . import integrators
 from .config import BOUNDARY_BUILDERS, Config, load_scene
 from .kernels import cubic_w_np, kernel_norm
-from .neighbors import NeighborGrid, NeighborList
+from .neighbors import NeighborList
 from .rhs import Features, eos_kernel, finish_kernel, fluid_rhs_kernel, signal_kernel, solid_stress_kernel
 from .rigid import RigidBodies, update_body_maps
 
@@ -166,7 +166,6 @@ class Simulation:
         config: Config,
         device: str | None = None,
         sort_every: int = 25,
-        sort_cell: float = 2.0,
         half_lists: bool | None = None,
         block_dim: int = 256,
         threads: int | None = None,
@@ -190,6 +189,8 @@ class Simulation:
         self.eps = float(config.eps)
         # each pair once (half Verlet lists; fluids only): the CPU's default, not a GPU's
         self.half_lists = self.device.is_cpu if half_lists is None else bool(half_lists)
+        # pair passes launched before the list check's answer (evaluate); pays where launches are async
+        self.speculate = self.device.is_cuda
         self.sort_every = sort_every
         self.block_dim = block_dim  # CUDA threads per block of the pair loop
         # CPU threads for the pair loop: by default all cores (up to 8) for sets large enough to pay
@@ -219,9 +220,6 @@ class Simulation:
             wp.zeros(rows if half else (1, 1), dtype=float, device=self.device),
             wp.zeros(xsph_n if half else (1, 1), dtype=wp.vec3, device=self.device),
         )
-        # the cell sort's own grid: its cells set the memory order, finer than the list's
-        self.sort_cell = sort_cell
-        self._sort_grid = NeighborGrid(self.dim, lo, hi, sort_cell * config.h, self.device)
         self._health_bounds()
         self.reset()
         self.dt_limit0 = self.dt_limit()
@@ -414,7 +412,7 @@ class Simulation:
         # On a GPU the pair passes are launched before the check's answer arrives (so the device
         # never waits for the host); if a particle has moved too far, the list is rebuilt and
         # they run again, overwriting every output.  The CPU reads the answer first.
-        speculate = limit2 is not None and self.device.is_cuda
+        speculate = limit2 is not None and self.speculate
         if limit2 is not None:
             nl.request()
             if not speculate and nl.moved():
@@ -554,8 +552,8 @@ class Simulation:
         Physics is unchanged up to summation order; :meth:`positions` etc. undo the order.
         """
         b = self.buf
-        grid = self._sort_grid
-        grid.build(b.x, self.sort_cell * self.h)
+        grid = self.nlist.grid
+        grid.build(b.x, 2.0 * self.h)
         gid = wp.uint64(grid.id)
         pairs = [(b.x, b.x0), (b.xc, b.xc0), (b.v, b.v0), (b.rho, b.rho0), (b.m, b.m_tmp)]
         pairs.append((b.perm, b.perm_tmp))
@@ -566,14 +564,9 @@ class Simulation:
             pairs += [(b.dS0, b.dS)] if b.solid else []
         for src, dst in pairs:
             wp.launch(_gather, self.n, inputs=[gid, src, dst], device=self.device)
-        b.x, b.x0 = b.x0, b.x
-        b.xc, b.xc0 = b.xc0, b.xc
-        b.v, b.v0 = b.v0, b.v
-        b.rho, b.rho0 = b.rho0, b.rho
+        b.swap_start()  # the sorted copies (in x0, v0, ...) become the state
         b.m, b.m_tmp = b.m_tmp, b.m
         b.perm, b.perm_tmp = b.perm_tmp, b.perm
-        if b.solid:
-            b.S, b.S0 = b.S0, b.S
         if self.derivatives_valid:
             b.swap_derivatives()
         self._update_body_maps()
@@ -684,10 +677,11 @@ class Simulation:
         return 0.4 * self.h / (cmax * (1.0 + 1.2 * c.alpha) + 2.4 * c.beta * vmax)
 
     def memory_bytes(self) -> dict:
-        """Device bytes held by this simulation: state and work arrays, neighbour list, hash grid."""
+        """Device bytes held by this simulation: state and work arrays (with the half lists' rows of
+        shares), neighbour list, hash grid."""
         b, nl = self.buf, self.nlist
         arrays = [v for v in vars(b).values() if isinstance(v, wp.array)]
-        state = sum(a.capacity for a in arrays)
+        state = sum(a.capacity for a in arrays) + sum(a.capacity for a in self._parts)
         nlist = nl.counts.capacity + nl.nbrs.capacity + nl.x_ref.capacity
         dims = nl.grid.dims
         # Warp's hash grid: cell starts/ends per cell, and ids, cells and sort scratch per point

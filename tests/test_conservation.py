@@ -204,6 +204,23 @@ def test_threaded_pair_loop_is_identical(device):
                 np.testing.assert_array_equal(sim.densities(), runs[0].densities())
 
 
+@pytest.mark.parametrize("scene", ["disk", "rings"])
+def test_speculative_pair_passes_change_nothing(device, scene):
+    """The GPU's order (pair passes queued before the list check's answer, run again after a
+    rebuild) gives the same run, bit for bit, as checking first; forced here on the CPU."""
+    from sphwarp import Simulation
+
+    overrides = {"noise": 0.3} if scene == "disk" else {"dp": 0.2}
+    # no cell sort: every rebuild after the first is one the displacement check asked for
+    runs = [Simulation.from_scene(scene, overrides, device=device, sort_every=0) for _ in range(2)]
+    runs[1].speculate = True
+    for sim in runs:
+        sim.run(steps=60)
+    assert runs[1].nlist.builds == runs[0].nlist.builds >= 2
+    np.testing.assert_array_equal(runs[1].positions(), runs[0].positions())
+    np.testing.assert_array_equal(runs[1].densities(), runs[0].densities())
+
+
 @pytest.mark.parametrize(
     "scene, overrides",
     [

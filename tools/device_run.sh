@@ -14,5 +14,6 @@ run python3 tools/device_parity.py run --scene sphere --steps 100 --device cuda:
 run python3 -m sphwarp check disk --device cuda:0 --json
 run python3 -m sphwarp check expansion_1d --device cuda:0 --json
 run python3 tools/profile_rhs.py --device cuda:0 --n 1000000 4000000
-run python3 -m sphwarp bench --device cuda:0 --json ${BENCH_SIZES:+--n $BENCH_SIZES}
+run python3 -m sphwarp bench --device cuda:0 --json ${BENCH_SIZES:+--n $BENCH_SIZES} | tee "$out/bench.txt"
+tail -n 1 "$out/bench.txt" > "$out/speed_gpu.json"
 } 2>&1 | grep -v "^Warp CUDA warning" | tee "$out/device_log.txt"

@@ -1,7 +1,7 @@
 """What each optional term costs, and proof that unused ones are not compiled (issue: skip what a
 scene does not need).
 
-    python tools/feature_cost.py [--n 40000] [--device cpu] [--json]
+    python tools/feature_cost.py [--n 40000] [--device cpu] [--json] [--repeat 3]
 
 Runs the disk lattice at N particles with the terms switched on one at a time (viscosity,
 artificial pressure, the 0.01 rule, XSPH, body force) and all together, the rings (elastic
@@ -24,6 +24,8 @@ CONFIGS = {
     "+ 0.01 rule": {"alpha": 0.0, "beta": 0.0, "eps": 0.0, "pos_rule": True},
     "+ XSPH": {"alpha": 0.0, "beta": 0.0, "eps": 0.0, "xsph": True},
     "+ body force": {"alpha": 0.0, "beta": 0.0, "eps": 0.0, "g": [0.0, -0.1]},
+    # the tank scene's fluid terms, for its rows below (their extra over this row = walls, box)
+    "tank's terms (viscosity 0.1, eps 0.2, g)": {"alpha": 0.1, "beta": 0.0, "eps": 0.2, "g": [0.0, -0.1]},
     "all fluid terms": {
         "alpha": 0.01,
         "beta": 0.02,
@@ -50,12 +52,18 @@ print(json.dumps({"n": sim.n, "ms_per_step": ms, "modules": names}))
 """
 
 
-def probe(scene: str, n: int, overrides: dict, device: str | None) -> dict:
+def probe(scene: str, n: int, overrides: dict, device: str | None, repeat: int = 1) -> dict:
+    """One configuration in ``repeat`` fresh processes; the fastest run (the machine is shared)."""
     arg = json.dumps([scene, n, overrides, device])
-    r = subprocess.run([sys.executable, "-c", _PROBE, arg], capture_output=True, text=True, check=False)
-    if r.returncode != 0:
-        raise RuntimeError(r.stderr.strip().splitlines()[-1])
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    runs = []
+    for _ in range(repeat):
+        r = subprocess.run([sys.executable, "-c", _PROBE, arg], capture_output=True, text=True, check=False)
+        if r.returncode != 0:
+            raise RuntimeError(r.stderr.strip().splitlines()[-1])
+        runs.append(json.loads(r.stdout.strip().splitlines()[-1]))
+    best = min(runs, key=lambda row: row["ms_per_step"])
+    best["ms_runs"] = [round(row["ms_per_step"], 3) for row in runs]
+    return best
 
 
 def main() -> None:
@@ -63,17 +71,24 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=40_000)
     ap.add_argument("--device", default=None)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--repeat", type=int, default=1, help="fresh processes per configuration; fastest kept")
     a = ap.parse_args()
     rows = []
     for label, ov in CONFIGS.items():
-        rows.append({"config": label, "scene": "disk", **probe("disk", a.n, ov, a.device)})
+        rows.append({"config": label, "scene": "disk", **probe("disk", a.n, ov, a.device, a.repeat)})
     rows.append(
-        {"config": "rings: elastic + art. stress", "scene": "rings", **probe("rings", 0, {}, a.device)}
+        {
+            "config": "rings: elastic + art. stress",
+            "scene": "rings",
+            **probe("rings", 0, {}, a.device, a.repeat),
+        }
     )
     # walls and a rigid body: the tank scene (its own fluid terms: viscosity, gravity), without and
     # with the box, so the second row's extra is the rigid body alone
+    # at dp = 0.0021, ~37k particles (comparable with the lattice's 40k: both on both CPU threads)
     for label, ov in (("tank: walls, still water", {"box": False}), ("tank: walls + rigid box", {})):
-        rows.append({"config": label, "scene": "box_tank", **probe("box_tank", 0, ov, a.device)})
+        probed = probe("box_tank", 0, {"dp": 0.0021, **ov}, a.device, a.repeat)
+        rows.append({"config": label, "scene": "box_tank", **probed})
     base = rows[0]["ms_per_step"] / rows[0]["n"]
     head = f"{'configuration':34s} {'N':>7s} {'ms/step':>9s} {'x bare':>7s} {'modules':>8s}"
     print(head + "  solid kernels loaded")

@@ -3,7 +3,7 @@
 Parts: neighbour-list build (hash grid + list, done every few steps), the per-evaluation list
 check, the EOS pass and the pair loop; then a whole evaluation and a whole step.
 
-    python tools/profile_rhs.py [--device cuda:0] [--n 1000000 4000000]
+    python tools/profile_rhs.py [--device cuda:0] [--n 1000000 4000000] [--block-dims 128 512]
 
 Prints one JSON line per (N, sorted or not) with milliseconds per part.
 """
