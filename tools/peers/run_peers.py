@@ -95,8 +95,8 @@ def main() -> None:
             ("sphwarp lattice +XSPH", "2", lattice + ["2", "--xsph"], "us", None, "bench"),
         ]
     if "numpy" in a.only:
-        cases.append(("NumPy + cKDTree", "1", [py, str(ROOT / "tools/baseline/numpy_step.py"), "--n", n],
-                      "numpy", None, "bench"))  # fmt: skip
+        baseline = [py, str(ROOT / "tools/baseline/numpy_step.py"), "--n", n, "--numpy-only"]
+        cases.append(("NumPy + cKDTree", "1", baseline, "numpy", None, "bench"))
     if "numba" in a.only:
         numba = [peer, str(HERE / "numba_wcsph.py"), "--n", n, "--threads", "1", "2", "--json"]
         cases += [
@@ -128,7 +128,7 @@ def main() -> None:
                 r = res["rows"][0] if isinstance(res, dict) and "rows" in res else res
                 got = [{"n": r["n"], "us": 1e-3 * r["ns_per_particle_step"]}]
             elif key == "numpy":
-                got = [{"n": res["n"], "us": res["numpy_ckdtree_us_per_particle_step"]}]
+                got = [{"n": res["n"], "us": 1e-3 * res["ns_per_particle_step"]}]
             elif key == "numba":
                 note = f"{res['dtype']}, {res['threading_layer']}"
                 got = [
