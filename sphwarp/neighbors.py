@@ -186,7 +186,7 @@ class NeighborList:
         """Start copying the moved flag to the host (after the pass that checks it is launched)."""
         if self._moved_host is not None:
             wp.copy(self._moved_host, self.moved_flag)
-            wp.record_event(self._moved_event)
+            self.device.stream.record_event(self._moved_event)
 
     def moved(self) -> bool:
         """Whether the last check found a particle outside the tolerance (waits for that check)."""
