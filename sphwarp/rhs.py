@@ -375,6 +375,29 @@ def finish_kernel(f: Features):
 _SOLID_CACHE: dict = {}
 
 
+@wp.func
+def velocity_gradient_share(
+    xa: wp.vec3,
+    va: wp.vec3,
+    b: int,
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    aux: wp.array(dtype=wp.vec4),
+    h: float,
+    norm: float,
+    support2: float,
+):
+    """Neighbour b's term of the velocity gradient (:func:`velocity_gradient_term`); 0 unless 0 < r < 2h."""
+    r_ab = xa - x[b]
+    r2 = wp.dot(r_ab, r_ab)
+    if r2 < support2 and r2 > 0.0:
+        r = wp.sqrt(r2)
+        aux_b = aux[b]
+        grad_w = (cubic_dwdr(r, h, norm) / r) * r_ab
+        return velocity_gradient_term(aux_b[0], aux_b[1], va - v[b], grad_w)
+    return wp.mat33(0.0)
+
+
 def solid_stress_kernel(f: Features):
     """The elastic solid's first pass over neighbours (paper section 4), one kernel per feature set.
 
@@ -419,22 +442,11 @@ def solid_stress_kernel(f: Features):
             n_all = x.shape[0]
             for j in range(counts[a]):
                 b = nbrs[list_index(a, j, n_all, capacity, col_major)]
-                r_ab = xa - x[b]
-                r2 = wp.dot(r_ab, r_ab)
-                if r2 < support2 and r2 > 0.0:
-                    r = wp.sqrt(r2)
-                    aux_b = aux[b]
-                    grad_w = (cubic_dwdr(r, h, norm) / r) * r_ab
-                    grad_v += velocity_gradient_term(aux_b[0], aux_b[1], va - v[b], grad_w)
+                grad_v += velocity_gradient_share(xa, va, b, x, v, aux, h, norm, support2)
         else:
             for b in wp.hash_grid_query(grid, xa, 2.0 * h):
-                r_ab = xa - x[b]
-                r2 = wp.dot(r_ab, r_ab)
-                if b != a and r2 < support2 and r2 > 0.0:
-                    r = wp.sqrt(r2)
-                    aux_b = aux[b]
-                    grad_w = (cubic_dwdr(r, h, norm) / r) * r_ab
-                    grad_v += velocity_gradient_term(aux_b[0], aux_b[1], va - v[b], grad_w)
+                if b != a:
+                    grad_v += velocity_gradient_share(xa, va, b, x, v, aux, h, norm, support2)
         aux_a = aux[a]
         rho_a = aux_a[1]
         s_a = s[a]
