@@ -219,3 +219,10 @@ def test_fragment_and_gap_metrics_on_known_sets():
     a32 = np.array([[-0.05619969, 0.0], [-1.0, 0.0]], dtype=np.float32)
     b32 = np.array([[0.056199685, 0.0], [1.0, 0.0]], dtype=np.float32)
     assert rm.min_gap(a32, b32) == pytest.approx(0.05619969 + 0.056199685, rel=1e-6)
+    # the cell search is exact: against all pairs, for apart, touching and interleaved sets
+    rng = np.random.default_rng(4)
+    for shift in ([3.0, 0.0], [1.02, 0.3], [0.0, 0.0], [-2.0, 1.5]):
+        a = rng.random((300, 2)) * [1.0, 2.0]
+        b = rng.random((200, 2)) * [1.5, 0.5] + shift
+        brute = np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(-1)).min()
+        assert rm.min_gap(a, b) == pytest.approx(brute, rel=1e-12)

@@ -11,6 +11,9 @@ and the shear energy S:S / (4 mu rho).
 
 from __future__ import annotations
 
+import itertools
+import math
+
 import numpy as np
 
 from ..neighbors import neighbor_lists
@@ -77,17 +80,62 @@ def min_gap(xa: np.ndarray, xb: np.ndarray) -> float:
     """Smallest distance between a particle of set a and one of set b (exact).
 
     Any pair closer than g0, the distance from a's rightmost to b's leftmost particle, lies in
-    the strips x_a >= min x_b - g0 and x_b <= max x_a + g0: only those are compared.
+    the strips x_a >= min x_b - g0 and x_b <= max x_a + g0: only those are compared, cell by
+    cell (:func:`_min_gap_cells`), so overlapping sets (rings after the collision) cost about
+    their particle count, not its square.
     """
     xa, xb = np.asarray(xa, dtype=np.float64), np.asarray(xb, dtype=np.float64)
     g0 = float(np.linalg.norm(xa[np.argmax(xa[:, 0])] - xb[np.argmin(xb[:, 0])]))
     g0 *= 1.0 + 1e-9  # the pair that defines g0 must pass the strip tests below
     a = xa[xa[:, 0] >= xb[:, 0].min() - g0]
     b = xb[xb[:, 0] <= xa[:, 0].max() + g0]
-    d = g0
-    for chunk in np.array_split(b, max(1, len(b) // 256)):
-        d = min(d, float(np.sqrt(((a[:, None, :] - chunk[None, :, :]) ** 2).sum(-1)).min()))
-    return d
+    return min(g0, _min_gap_cells(a, b, g0))
+
+
+def _min_gap_cells(a: np.ndarray, b: np.ndarray, bound: float) -> float:
+    """min |a_i - b_j| if it is below ``bound`` (else ``bound`` or more).
+
+    Both sets are binned into cells of side s; every pair closer than s lies in the same or
+    adjacent cells, so the closest such pair found is exact once it is closer than s.  s starts
+    near the mean spacing and doubles until then (or until s >= bound).
+    """
+    if len(a) == 0 or len(b) == 0:
+        return math.inf
+    lo = np.minimum(a.min(axis=0), b.min(axis=0))
+    extent = float(np.max(np.maximum(a.max(axis=0), b.max(axis=0)) - lo))
+    s = max(extent / math.sqrt(len(a) + len(b)), 1e-12 * max(extent, 1.0))
+    offsets = np.array(list(itertools.product((-1, 0, 1), repeat=a.shape[1])))
+    while True:
+        ca = np.floor((a - lo) / s).astype(np.int64)
+        cb = np.floor((b - lo) / s).astype(np.int64)
+        width = int(max(ca.max(), cb.max())) + 3  # cell coordinates (+1 offset) fit in [0, width)
+        key_b = _cell_key(cb + 1, width)
+        order = np.argsort(key_b, kind="stable")
+        keys, starts, counts = np.unique(key_b[order], return_index=True, return_counts=True)
+        best = math.inf
+        for off in offsets:
+            key_a = _cell_key(ca + 1 + off, width)
+            pos = np.clip(np.searchsorted(keys, key_a), 0, len(keys) - 1)
+            hit = np.nonzero(keys[pos] == key_a)[0]
+            if len(hit) == 0:
+                continue
+            reps = counts[pos[hit]]
+            ia = np.repeat(hit, reps)
+            first = np.repeat(starts[pos[hit]], reps)
+            within = np.arange(len(ia)) - np.repeat(np.cumsum(reps) - reps, reps)
+            ib = order[first + within]
+            best = min(best, float(np.sqrt(np.min(np.sum((a[ia] - b[ib]) ** 2, axis=1)))))
+        if best < s or s >= bound:
+            return best
+        s *= 2.0
+
+
+def _cell_key(c: np.ndarray, width: int) -> np.ndarray:
+    """One integer per cell of the D-dimensional coordinates ``c`` (each in [0, width))."""
+    key = np.zeros(len(c), dtype=np.int64)
+    for k in range(c.shape[1]):
+        key = key * width + c[:, k]
+    return key
 
 
 def energy(v: np.ndarray, rho: np.ndarray, m: np.ndarray, S: np.ndarray, rho0: float, c0: float, mu: float):
