@@ -136,6 +136,19 @@ def fluid_rhs_kernel(f: Features):
     f_n = tensile_factor_int(f.n_int) if f.n_int > 0 else tensile_factor
 
     @wp.func
+    def separation(
+        xa: wp.vec3, b: int, x: wp.array(dtype=wp.vec3), k_a: int, kind: wp.array(dtype=int), support2: float
+    ):
+        """r_ab and r^2 to neighbour b; r^2 = (2h)^2, out of reach, for two particles of one
+        boundary body (no self-interaction of a wall or a box)."""
+        r_ab = xa - x[b]
+        r2 = wp.dot(r_ab, r_ab)
+        if wp.static(f.boundary):
+            if k_a != 0 and kind[b] == k_a:
+                r2 = support2
+        return r_ab, r2
+
+    @wp.func
     def pair(
         r_ab: wp.vec3,
         r2: float,
@@ -255,11 +268,7 @@ def fluid_rhs_kernel(f: Features):
             n_all = x.shape[0]
             for j in range(counts[a]):
                 b = nbrs[list_index(a, j, n_all, capacity, col_major)]
-                r_ab = xa - x[b]
-                r2 = wp.dot(r_ab, r_ab)
-                if wp.static(f.boundary):
-                    if k_a != 0 and kind[b] == k_a:
-                        r2 = support2  # one boundary body: no self-interaction
+                r_ab, r2 = separation(xa, b, x, k_a, kind, support2)
                 if r2 < support2 and r2 > 0.0:
                     aux_b = aux[b]
                     da, dr, dx = pair(r_ab, r2, va, rho_a, pr2_a, c_a, v[b], aux_b,
@@ -276,11 +285,7 @@ def fluid_rhs_kernel(f: Features):
                             x_parts[slot, b] = x_parts[slot, b] - k * dx
         else:
             for b in wp.hash_grid_query(grid, xa, 2.0 * h):
-                r_ab = xa - x[b]
-                r2 = wp.dot(r_ab, r_ab)
-                if wp.static(f.boundary):
-                    if k_a != 0 and kind[b] == k_a:
-                        r2 = support2
+                r_ab, r2 = separation(xa, b, x, k_a, kind, support2)
                 if b != a and r2 < support2 and r2 > 0.0:
                     da, dr, dx = pair(r_ab, r2, va, rho_a, pr2_a, c_a, v[b], aux[b],
                                       h, norm, inv_w_dp, eps, n, pos_rule, alpha, beta,

@@ -496,13 +496,13 @@ class Simulation:
         h = self.h
         norm = kernel_norm(self.dim, h)
         inv_w_dp = 1.0 / float(cubic_w_np(self.dp, h, self.dim))
-        kernel = fluid_rhs_kernel(self.features)
+        f = self.features
+        kernel = fluid_rhs_kernel(f)
         nl = self.nlist
         args = [x, v, self.buf.aux, self.buf.kind, h, norm, inv_w_dp, self.eps, c.n, int(c.pos_rule)]
         args += [c.alpha, c.beta]
         args += [c.xsph_eps, self._g, self.buf.sig, self.buf.rart]
-        half = self.features.half
-        if half:
+        if f.half:
             for part in self._parts:
                 part.zero_()
 
@@ -517,9 +517,9 @@ class Simulation:
             )
 
         self._split(launch)
-        if half:
+        if f.half:
             inputs = [*self._parts, self.buf.kind, self._g, c.xsph_eps, F, D, W]
-            wp.launch(finish_kernel(self.features), self.n, inputs=inputs, device=self.device)
+            wp.launch(finish_kernel(f), self.n, inputs=inputs, device=self.device)
 
     def xsph(self, W: wp.array):
         """The XSPH correction array for a drift, or None when the scene does not use XSPH."""
