@@ -129,7 +129,7 @@ RINGS_METRICS = [
     ("energy_end", "total energy at the end", "alpha = 1 dissipates"),
     ("t_end", "end time", "> impact + 85"),
     ("wall_s", "wall time (s)", ""),
-    ("us_per_step", "wall time per step (ms)", ""),
+    ("ms_per_step", "wall time per step (ms)", ""),
 ]
 
 
@@ -180,7 +180,7 @@ def rings(
     gap = np.array([f["gap"] for f in frames]) / c.dp
     comd = np.array([f["com1"] - f["com0"] for f in frames])
     res: dict = {"eps": c.eps, "n": sim.n, "t_end": float(t[-1]), "wall_s": wall}
-    res["us_per_step"] = 1e3 * wall / max(sim.step_count, 1)
+    res["ms_per_step"] = 1e3 * wall / max(sim.step_count, 1)
     touching = np.nonzero(gap < 1.0)[0]
     i_c = int(touching[0]) if len(touching) else None
     res["t_contact"] = float(t[i_c]) if i_c is not None else None
