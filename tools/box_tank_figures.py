@@ -23,6 +23,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from gif_frames import save_gif  # noqa: E402  (tools/, the script's own folder)
+
 from sphwarp.io import read_run  # noqa: E402
 from sphwarp.particles import FLUID, WALL  # noqa: E402
 from sphwarp.rigid import box_bottom  # noqa: E402
@@ -65,7 +67,6 @@ def main(argv=None) -> int:
     ap.add_argument("--reuse", action="store_true", help="plot existing run files")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scene overrides")
     args = ap.parse_args(argv)
-    import imageio.v2 as imageio
     import matplotlib
 
     matplotlib.use("Agg")
@@ -122,15 +123,11 @@ def main(argv=None) -> int:
     plt.close(fig)
 
     for eps, d in runs.items():
-        frames = []
-        fig, ax = plt.subplots(figsize=(6, 3.2))
-        for j in range(len(d["t"])):
-            ax.clear()
+
+        def frame(ax, j, eps=eps, d=d):
             draw(ax, d, j, f"eps = {eps:g}, t = {d['t'][j]:.2f} s", vmax, arrows=False)
-            fig.canvas.draw()
-            frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
-        plt.close(fig)
-        imageio.mimsave(out / f"box_eps{eps:g}.gif", frames, duration=0.08, loop=0)
+
+        save_gif(plt, out / f"box_eps{eps:g}.gif", len(d["t"]), frame, (6, 3.2), 0.08)
     print(f"wrote {out}/fig14.png, box_trajectory.png, box_eps0.gif, box_eps0.2.gif")
     return 0
 

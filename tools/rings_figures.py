@@ -24,6 +24,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from gif_frames import save_gif  # noqa: E402  (tools/, the script's own folder)
+
 from sphwarp.analysis.rings import US_PER_UNIT  # noqa: E402
 from sphwarp.io import read_run  # noqa: E402
 
@@ -74,7 +76,6 @@ def main(argv=None) -> int:
     ap.add_argument("--device", default=None)
     ap.add_argument("--reuse", action="store_true", help="plot existing run files")
     args = ap.parse_args(argv)
-    import imageio.v2 as imageio
     import matplotlib
 
     matplotlib.use("Agg")
@@ -124,15 +125,11 @@ def main(argv=None) -> int:
     plt.close(fig)
 
     for eps, d in runs.items():
-        frames = []
-        fig, ax = plt.subplots(figsize=(5, 3.4))
-        for j in range(len(d["t"])):
-            ax.clear()
+
+        def frame(ax, j, eps=eps, d=d):
             draw(ax, d, j, f"eps = {eps:g}, t = {d['t'][j]:.0f}")
-            fig.canvas.draw()
-            frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
-        plt.close(fig)
-        imageio.mimsave(out / f"rings_eps{eps:g}.gif", frames, duration=0.06, loop=0)
+
+        save_gif(plt, out / f"rings_eps{eps:g}.gif", len(d["t"]), frame, (5, 3.4), 0.06)
     print(f"wrote {out}/fig12.png, fig13.png, rings_eps0.gif, rings_eps0.2.gif")
     return 0
 
