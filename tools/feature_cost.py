@@ -24,8 +24,8 @@ CONFIGS = {
     "+ 0.01 rule": {"alpha": 0.0, "beta": 0.0, "eps": 0.0, "pos_rule": True},
     "+ XSPH": {"alpha": 0.0, "beta": 0.0, "eps": 0.0, "xsph": True},
     "+ body force": {"alpha": 0.0, "beta": 0.0, "eps": 0.0, "g": [0.0, -0.1]},
-    # the tank scene's fluid terms, for its rows below (their extra over this row = walls, box)
-    "tank's terms (viscosity 0.1, eps 0.2, g)": {"alpha": 0.1, "beta": 0.0, "eps": 0.2, "g": [0.0, -0.1]},
+    # the tank scene's fluid terms (alpha 0.1, eps 0.2, g): the tank rows' extra over it = walls, box
+    "tank's fluid terms, no walls": {"alpha": 0.1, "beta": 0.0, "eps": 0.2, "g": [0.0, -0.1]},
     "all fluid terms": {
         "alpha": 0.01,
         "beta": 0.02,
@@ -83,9 +83,8 @@ def main() -> None:
             **probe("rings", 0, {}, a.device, a.repeat),
         }
     )
-    # walls and a rigid body: the tank scene (its own fluid terms: viscosity, gravity), without and
-    # with the box, so the second row's extra is the rigid body alone
-    # at dp = 0.0021, ~37k particles (comparable with the lattice's 40k: both on both CPU threads)
+    # walls and a rigid body: the tank without and with the box (the second row's extra is the
+    # rigid body alone), at dp = 0.0021: ~37k particles, like the lattice's 40k on both CPU threads
     for label, ov in (("tank: walls, still water", {"box": False}), ("tank: walls + rigid box", {})):
         probed = probe("box_tank", 0, {"dp": 0.0021, **ov}, a.device, a.repeat)
         rows.append({"config": label, "scene": "box_tank", **probed})
