@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from sphwarp.config import Config
-from sphwarp.particles import Particles
+from sphwarp.scenes import ball, box_tank, elliptical_drop, expansion_1d, lattice, rings
 
-from . import ball, box_tank, elliptical_drop, expansion_1d, lattice, rings
+from sphwarp.config import Config
+from sphwarp.core.particles import Particles
 
 
 def build(config: Config) -> Particles:

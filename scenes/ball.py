@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from sphwarp.config import Config, ConfigError
-from sphwarp.particles import Particles, jitter, lattice
+from sphwarp.core.particles import Particles, jitter, lattice
 
 
 def build(c: Config) -> Particles:

@@ -10,7 +10,7 @@ Particles, all on a lattice of spacing dp:
   hydrostatic density rho = rho0 (1 + gamma rho0 g (depth - y) / (rho0 c0^2))^(1/gamma), the
   inverse of the Tait EOS (2.2), and mass rho dp^2, so the pressure gradient balances gravity;
 - walls: ``wall_layers`` layers at (k + 1/2) dp outside the floor and side walls (dynamic
-  boundary particles, :mod:`sphwarp.rhs`), with the hydrostatic density of their depth (>= rho0);
+  boundary particles, :mod:`sphwarp.core.passes`), with the hydrostatic density of their depth (>= rho0);
 - box: a shell of ``wall_layers`` layers inside the box's outline, density rho0 (or the
   hydrostatic one where it starts under water), SPH mass rho0 dp^2; the rigid body itself has mass
   M = box_density x width x height per unit depth and I = M (width^2 + height^2) / 12.
@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from sphwarp.config import Config, ConfigError
-from sphwarp.particles import FLUID, RIGID, WALL, Particles, RigidBody
+from sphwarp.core.particles import FLUID, RIGID, WALL, Particles, RigidBody
 
 
 def hydrostatic_density(c: Config, y: np.ndarray) -> np.ndarray:

@@ -4,7 +4,7 @@ with the incompressible straining flow v = (-A0 x, +A0 y) at t = 0.
 
 Particles on the cell centres of a grid of spacing dp inside r <= R (as the disk), density
 rho_init, mass rho_init dp^2.  The reference solution (semi-axes a(t), b(t)) is
-:func:`sphwarp.accuracy.drop_ode`.
+:func:`sphwarp.experiments.accuracy.drop_ode`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from sphwarp.config import Config
-from sphwarp.particles import Particles, jitter, lattice
+from sphwarp.core.particles import Particles, jitter, lattice
 
 
 def build(c: Config) -> Particles:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from sphwarp.config import Config, ConfigError
-from sphwarp.particles import MAX_LATTICE_POINTS, Particles, jitter
+from sphwarp.core.particles import MAX_LATTICE_POINTS, Particles, jitter
 
 
 def build(c: Config) -> Particles:

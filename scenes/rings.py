@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from sphwarp.config import Config
-from sphwarp.particles import Particles, jitter, lattice
+from sphwarp.core.particles import Particles, jitter, lattice
 
 
 def ring(c: Config) -> np.ndarray:

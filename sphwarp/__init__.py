@@ -12,7 +12,7 @@ _src_scenes = Path(__file__).resolve().parent.parent / "scenes"
 if (_src_scenes / "__init__.py").is_file():
     __path__.append(str(_src_scenes.parent))  # noqa: F821 - package __path__
 
-from .config import ConfigError, load_scene  # noqa: E402
-from .simulation import Simulation, SimulationError  # noqa: E402
+from sphwarp.config import ConfigError, load_scene  # noqa: E402
+from sphwarp.simulation import Simulation, SimulationError  # noqa: E402
 
 __all__ = ["Simulation", "SimulationError", "ConfigError", "load_scene", "__version__"]

@@ -15,12 +15,19 @@ from typing import Any, NamedTuple
 import numpy as np
 import warp as wp
 
-from . import integrators
-from .config import BOUNDARY_BUILDERS, Config, load_scene
-from .kernels import cubic_w_np, kernel_norm
-from .neighbors import NeighborList
-from .rhs import Features, eos_kernel, finish_kernel, fluid_rhs_kernel, signal_kernel, solid_stress_kernel
-from .rigid import RigidBodies, update_body_maps
+from sphwarp.config import BOUNDARY_BUILDERS, Config, load_scene
+from sphwarp.core import integrators
+from sphwarp.core.kernels import cubic_w_np, kernel_norm
+from sphwarp.core.neighbors import NeighborList
+from sphwarp.core.passes import (
+    Features,
+    eos_kernel,
+    finish_kernel,
+    fluid_rhs_kernel,
+    signal_kernel,
+    solid_stress_kernel,
+)
+from sphwarp.core.rigid import RigidBodies, update_body_maps
 
 wp.set_module_options({"enable_backward": False})
 

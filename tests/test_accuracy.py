@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from sphwarp import Simulation, accuracy
+from sphwarp import Simulation
+from sphwarp.experiments import accuracy
 
 
 def test_drop_ode_invariants_and_quadrature():

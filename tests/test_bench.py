@@ -10,8 +10,8 @@ import csv
 import json
 import math
 
-from sphwarp.bench import CASES, startup_times
-from sphwarp.cli import main
+from sphwarp.experiments.bench import CASES, startup_times
+from sphwarp.ui.cli import main
 
 
 def _positive(x) -> bool:

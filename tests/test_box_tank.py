@@ -10,8 +10,8 @@ import pytest
 
 from sphwarp import Simulation
 from sphwarp.analysis import box_tank as bt
-from sphwarp.checks import box_tank, box_tank_compare
-from sphwarp.particles import FLUID, RIGID, WALL
+from sphwarp.core.particles import FLUID, RIGID, WALL
+from sphwarp.experiments.checks import box_tank, box_tank_compare
 
 G = 9.81
 COARSE = {"dp": 0.01}

@@ -8,8 +8,8 @@ import sys
 
 import pytest
 
-from sphwarp.cli import main
 from sphwarp.io import read_run
+from sphwarp.ui.cli import main
 
 BAD_INPUTS = [
     (["run", "no_such_scene"], "unknown scene"),

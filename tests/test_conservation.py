@@ -231,7 +231,8 @@ def test_speculative_pair_passes_change_nothing(device, scene):
 def test_half_lists_match_full_lists(device, scene, overrides):
     """Each pair once (half list, b's share from a's by symmetry) = every pair from both sides:
     dv/dt, d rho/dt and XSPH agree to float32 round-off on a disordered state, with walls and a box."""
-    from sphwarp import Simulation, integrators
+    from sphwarp import Simulation
+    from sphwarp.core import integrators
 
     sims = [Simulation.from_scene(scene, overrides, device=device, half_lists=h, threads=2) for h in (0, 1)]
     rng = np.random.default_rng(5)

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from sphwarp.analysis import dispersion as disp
-from sphwarp.analysis import linearise as lin
-from sphwarp.cli import main
+from sphwarp.experiments import linearise as lin
+from sphwarp.ui.cli import main
 
 BASE = disp.Lattice(rho=0.95, h=1.3, n=4.0, eps=0.2)
 

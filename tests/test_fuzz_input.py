@@ -11,8 +11,8 @@ from pathlib import Path
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sphwarp.cli import main
 from sphwarp.config import BUILDER_KEYS, COMMON_KEYS
+from sphwarp.ui.cli import main
 
 KEYS = {**COMMON_KEYS, **BUILDER_KEYS["disk"]}
 ALLOWED = set(KEYS) | {"builder", "units"}

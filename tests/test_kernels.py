@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from sphwarp.eos import (
+from sphwarp.core.eos import (
     eos_funcs,
     linear_pressure,
     linear_sound_speed,
@@ -21,8 +21,16 @@ from sphwarp.eos import (
     tait_sound_speed,
     tait_state,
 )
-from sphwarp.equations import tensile_factor, tensile_factor_int
-from sphwarp.kernels import SIGMA, cubic_dwdr, cubic_dwdr_np, cubic_w, cubic_w_dwdr, cubic_w_np, kernel_norm
+from sphwarp.core.equations import tensile_factor, tensile_factor_int
+from sphwarp.core.kernels import (
+    SIGMA,
+    cubic_dwdr,
+    cubic_dwdr_np,
+    cubic_w,
+    cubic_w_dwdr,
+    cubic_w_np,
+    kernel_norm,
+)
 
 # whole-exponent f^n variants the solver compiles for integer n, built side by side (no clash)
 _F1, _F2, _F4, _F6 = (tensile_factor_int(n) for n in (1, 2, 4, 6))

@@ -1,4 +1,4 @@
-"""Hash-grid neighbour search (sphwarp.neighbors) against brute force.
+"""Hash-grid neighbour search (sphwarp.core.neighbors) against brute force.
 
 The grid maps cells to buckets modulo its (capped) dimensions, so negative coordinates and
 domains larger than the cap alias distant points into shared buckets; the search must stay exact.
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sphwarp.neighbors import _MAX_CELLS_PER_AXIS, grid_dims, nearest_distances, neighbor_lists
+from sphwarp.core.neighbors import _MAX_CELLS_PER_AXIS, grid_dims, nearest_distances, neighbor_lists
 
 BAND = 1e-5  # relative band around the radius where float32 rounding may decide either way
 
@@ -175,7 +175,7 @@ def _list_pairs(nl):
 @pytest.mark.parametrize("dim", [1, 2, 3])
 def test_verlet_list_stays_exact_as_points_move(dim, device):
     """NeighborList.ensure keeps every pair closer than the support, rebuilding only when needed."""
-    from sphwarp.neighbors import NeighborList, _as_vec3
+    from sphwarp.core.neighbors import NeighborList, _as_vec3
 
     rng = np.random.default_rng(11 + dim)
     n = 400
@@ -196,7 +196,7 @@ def test_verlet_list_stays_exact_as_points_move(dim, device):
 
 def test_verlet_list_capacity_grows(device):
     """A cluster denser than the first build's capacity enlarges the list instead of dropping pairs."""
-    from sphwarp.neighbors import NeighborList, _as_vec3
+    from sphwarp.core.neighbors import NeighborList, _as_vec3
 
     rng = np.random.default_rng(3)
     sparse = rng.uniform(0, 10, size=(300, 2))

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from sphwarp import Simulation, SimulationError
-from sphwarp.cli import main
 from sphwarp.io import read_checkpoint, read_run, write_checkpoint
+from sphwarp.ui.cli import main
 
 
 def default_sigint() -> None:

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from sphwarp import Simulation
-from sphwarp.cli import main
 from sphwarp.io import HDF5Writer
-from sphwarp.render import colormap, draw_text, text_width
+from sphwarp.ui.cli import main
+from sphwarp.ui.render import colormap, draw_text, text_width
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +63,7 @@ def test_mp4_or_clear_error(run_file, tmp_path, capsys, monkeypatch):
     if importlib.util.find_spec("imageio_ffmpeg") is not None:
         assert main(["render", str(run_file), "--out", str(out)]) == 0
         assert out.stat().st_size > 0
-        import sphwarp.render as r
+        import sphwarp.ui.render as r
 
         real = importlib.util.find_spec
         monkeypatch.setattr(
@@ -84,9 +84,9 @@ def test_bad_inputs(tmp_path, capsys):
 def test_stress_field_for_solids(tmp_path):
     """Colour by stress: the equivalent stress of a solid's S; a fluid file refuses it in one line."""
     from sphwarp import Simulation
-    from sphwarp.cli import main
     from sphwarp.io import HDF5Writer
-    from sphwarp.viewer import equivalent_stress, field_values
+    from sphwarp.ui.cli import main
+    from sphwarp.ui.viewer import equivalent_stress, field_values
 
     S = np.zeros((2, 2, 2))
     S[0, 0, 1] = S[0, 1, 0] = 1.0  # pure shear: sqrt(3/2 * 2) = sqrt(3)

@@ -1,6 +1,6 @@
 """Elastic solid (paper section 4; SPEC sections 3 and 8): Jaumann rate, artificial stress, rings.
 
-Unit tests call the device functions of :mod:`sphwarp.equations` through small kernels, and the
+Unit tests call the device functions of :mod:`sphwarp.core.equations` through small kernels, and the
 solver's first pass (SPH velocity gradient -> dS/dt) on a lattice in a prescribed velocity field.
 The ring collisions run at dp = 0.2 (half the paper's resolution, 1096 particles) to keep CI short;
 the full-resolution numbers are in the README.
@@ -14,7 +14,7 @@ import warp as wp
 
 from sphwarp import Simulation
 from sphwarp.analysis import rings as rm
-from sphwarp.equations import artificial_stress_2d, artificial_stress_3d, jaumann_stress_rate
+from sphwarp.core.equations import artificial_stress_2d, artificial_stress_3d, jaumann_stress_rate
 
 EPS = 0.2
 

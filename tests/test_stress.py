@@ -10,8 +10,8 @@ import sys
 
 import pytest
 
-from sphwarp import stress
-from sphwarp.cli import main
+from sphwarp.experiments import stress
+from sphwarp.ui.cli import main
 
 # cheap real jobs: each a few seconds at most on one core
 TODO = [

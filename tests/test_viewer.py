@@ -1,6 +1,6 @@
 """The live viewer and the replay in a real headless Chromium (Debian's, driven by Python playwright).
 
-No mocked browser or server: the tests start :class:`sphwarp.viewer.Viewer` on a free port, open
+No mocked browser or server: the tests start :class:`sphwarp.ui.viewer.Viewer` on a free port, open
 it in Chromium, work the controls by their labels and assert on the running Simulation object.
 Skipped (with the reason) only where /usr/bin/chromium or playwright is missing; CI installs both.
 """
@@ -20,7 +20,7 @@ import pytest
 
 from sphwarp import Simulation
 from sphwarp.analysis.metrics import clumping
-from sphwarp.viewer import CHROMIUM_FLAGS
+from sphwarp.ui.viewer import CHROMIUM_FLAGS
 
 
 def default_sigint() -> None:
@@ -103,7 +103,7 @@ def canvas_colours(page) -> int:
 @pytest.fixture
 def viewer_of(device):
     """``viewer_of(scene, overrides, **viewer_kwargs)``: a started Viewer on a free port (stopped after)."""
-    from sphwarp.viewer import Viewer
+    from sphwarp.ui.viewer import Viewer
 
     made = []
 
@@ -312,7 +312,7 @@ def test_sigint_leaves_valid_file(tmp_path):
 @needs_browser
 def test_replay_shows_frames_in_order(browser, tmp_path, device):
     from sphwarp.io import HDF5Writer
-    from sphwarp.viewer import ReplayViewer
+    from sphwarp.ui.viewer import ReplayViewer
 
     sim = Simulation.from_scene("disk", device=device)
     path = tmp_path / "r.h5"

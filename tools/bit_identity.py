@@ -73,7 +73,9 @@ def compare(ref: dict[str, dict], got: dict[str, dict]) -> list[str]:
         if r is None or g is None:
             bad.append(f"{k}: {'missing now' if g is None else 'not in the reference'}")
         elif r != g:
-            bad.append(f"{k}: sha256 differs (sum {r['sum']!r} -> {g['sum']!r}, shape {r['shape']} -> {g['shape']})")
+            bad.append(
+                f"{k}: sha256 differs (sum {r['sum']!r} -> {g['sum']!r}, shape {r['shape']} -> {g['shape']})"
+            )
     return bad
 
 

@@ -2,7 +2,7 @@
 
     python tools/box_tank_figures.py [--out DIR] [--device cpu|cuda:0] [--reuse] [--set KEY=VALUE ...]
 
-Runs ``sphwarp.checks.box_tank`` for eps = 0 and eps = 0.2 (scene `box_tank`, to its t_end),
+Runs ``sphwarp.experiments.checks.box_tank`` for eps = 0 and eps = 0.2 (scene `box_tank`, to its t_end),
 writing ``box_eps0.h5`` / ``box_eps0.2.h5`` (a frame every 0.01 s) and the metrics
 ``box_tank.json`` to DIR (default ``out/box_tank``); ``--reuse`` plots existing run files. Then:
 
@@ -25,9 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from gif_frames import save_gif  # noqa: E402  (tools/, the script's own folder)
 
+from sphwarp.core.particles import FLUID, WALL  # noqa: E402
+from sphwarp.core.rigid import box_bottom  # noqa: E402
 from sphwarp.io import read_run  # noqa: E402
-from sphwarp.particles import FLUID, WALL  # noqa: E402
-from sphwarp.rigid import box_bottom  # noqa: E402
 
 
 def bottoms(d: dict) -> np.ndarray:
@@ -72,8 +72,8 @@ def main(argv=None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sphwarp import checks
     from sphwarp.config import parse_override
+    from sphwarp.experiments import checks
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

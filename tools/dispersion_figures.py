@@ -4,7 +4,7 @@ transverse branch, the direct linearisation of the solver against both forms, an
 
     python tools/dispersion_figures.py [--out out/dispersion] [--no-solver]
 
-SPEC section 5; sphwarp.analysis.dispersion, sphwarp.analysis.linearise.
+SPEC section 5; sphwarp.analysis.dispersion, sphwarp.experiments.linearise.
 """
 
 from __future__ import annotations
@@ -128,7 +128,7 @@ def transverse_figure(out: Path) -> Path:
 
 def solver_figure(out: Path) -> Path:
     """The solver's own linearisation (Warp kernels) against both analytic forms."""
-    from sphwarp.analysis import linearise as lin
+    from sphwarp.experiments import linearise as lin
 
     fig, axes = plt.subplots(1, 2, figsize=(9.5, 3.8))
     for ax, kw in zip(axes, (dict(h=1.3), dict(h=1.0)), strict=True):
@@ -156,7 +156,7 @@ def solver_figure(out: Path) -> Path:
 
 
 def dynamic_figure(out: Path) -> Path:
-    from sphwarp.analysis import linearise as lin
+    from sphwarp.experiments import linearise as lin
 
     fig, ax = plt.subplots(figsize=(6.5, 4))
     p = BASE

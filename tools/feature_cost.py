@@ -41,7 +41,7 @@ import json, sys, time
 import warp as wp
 wp.config.log_level = wp.LOG_WARNING
 from sphwarp import Simulation
-from sphwarp.bench import _timed, lattice_overrides, loaded_modules
+from sphwarp.experiments.bench import _timed, lattice_overrides, loaded_modules
 scene, n, ov, device = json.loads(sys.argv[1])
 base = lattice_overrides(n) if scene == "disk" else {}
 sim = Simulation.from_scene(scene, {**base, **ov}, device=device)

@@ -26,7 +26,7 @@ import warp as wp
 
 from sphwarp import Simulation, __version__
 from sphwarp.analysis import metrics
-from sphwarp.neighbors import nearest_distances
+from sphwarp.core.neighbors import nearest_distances
 
 wp.config.log_level = wp.LOG_WARNING
 

@@ -16,7 +16,7 @@ import json
 import warp as wp
 
 from sphwarp import Simulation
-from sphwarp.bench import _timed, lattice_overrides
+from sphwarp.experiments.bench import _timed, lattice_overrides
 
 
 def profile(n: int, device: str, sort_every: int, block_dim: int = 256) -> dict:

@@ -2,7 +2,7 @@
 
     python tools/rings_figures.py [--out DIR] [--device cpu|cuda:0] [--reuse]
 
-Runs ``sphwarp.checks.rings`` for eps = 0 and eps = 0.2 (the scene `rings`, to t = 200), writing
+Runs ``sphwarp.experiments.checks.rings`` for eps = 0 and eps = 0.2 (the scene `rings`, to t = 200), writing
 the HDF5 run files ``rings_eps0.h5`` / ``rings_eps0.2.h5`` (a frame per time unit) and the metrics
 ``rings_eps*.json`` to DIR (default ``out/rings``); ``--reuse`` plots existing run files instead.
 Then:
@@ -33,7 +33,7 @@ COLOURS = ("tab:blue", "tab:red")
 
 
 def run(eps: float, out: Path, device: str | None) -> None:
-    from sphwarp import checks
+    from sphwarp.experiments import checks
 
     res = checks.rings({"eps": eps}, device=device, out=str(out / f"rings_eps{eps:g}.h5"))
     (out / f"rings_eps{eps:g}.json").write_text(json.dumps(res))

@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from sphwarp import Simulation  # noqa: E402
 from sphwarp.analysis import rings as rm  # noqa: E402
-from sphwarp.neighbors import nearest_distances  # noqa: E402
+from sphwarp.core.neighbors import nearest_distances  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -3,7 +3,7 @@
 For each (rho_init, eps) the disk (SPEC section 6) runs until f05 > 0.05 or t = 2.08, and every
 0.01 time units records, over the interior particles (initial radius < R - 4 h, away from the free
 surface), the longitudinal and transverse k = pi axis-mode amplitudes of
-:func:`sphwarp.stress.axis_modes`, the mean interior density and pressure.
+:func:`sphwarp.experiments.stress.axis_modes`, the mean interior density and pressure.
 
 The disk does not stay at rho_init: it contracts within a sound-crossing time (R / c0 = 0.1) and
 its interior oscillates between tension and compression (period ~0.28).  So the linear growth rate
@@ -30,7 +30,7 @@ CASES = ((0.98, 0.0), (0.98, 0.1), (0.98, 0.2), (0.98, 0.4), (0.95, 0.2), (0.95,
 def branch_rate(rho: float, eps: float, branch: str) -> float:
     """Linear growth rate (1 / time) of one k along x branch at uniform rho (0 where stable)."""
     from sphwarp.analysis.dispersion import Lattice, k_grid, omega2
-    from sphwarp.stress import DISK_DP
+    from sphwarp.experiments.stress import DISK_DP
 
     p = Lattice(rho=round(rho, 4), h=1.3, n=4.0, eps=eps, angle=0.0)
     om2 = float(np.min(omega2(p, k_grid(p, "zone", 400), branch)))
@@ -40,7 +40,7 @@ def branch_rate(rho: float, eps: float, branch: str) -> float:
 def run_case(rho0: float, eps: float, check_dt: float = 0.01) -> list[dict]:
     from sphwarp import Simulation
     from sphwarp.analysis import metrics
-    from sphwarp.stress import axis_modes
+    from sphwarp.experiments.stress import axis_modes
 
     sim = Simulation.from_scene("disk", {"eps": eps, "rho_init": rho0}, device="cpu")
     c = sim.config
@@ -100,8 +100,8 @@ def main() -> None:
     import warp as wp
 
     wp.config.quiet = True
-    from sphwarp.accuracy import write_csv
-    from sphwarp.stress import markdown_table
+    from sphwarp.experiments.accuracy import write_csv
+    from sphwarp.experiments.stress import markdown_table
 
     series, summary = [], []
     for rho0, eps in CASES:

@@ -6,7 +6,7 @@ page takes from load to its first drawn frame.
 
 Two processes are started once and take turns, so the shared machine's changing load hits both
 alike: "bare" steps the simulation in a loop, "viewer" runs the same scene in
-:class:`sphwarp.viewer.Viewer` (paused while bare runs). Each pair is one window of each, in
+:class:`sphwarp.ui.viewer.Viewer` (paused while bare runs). Each pair is one window of each, in
 alternating order; the median of the pairs' viewer/bare ratios is printed. Conditions (--pages):
 
 - none: no browser.
@@ -45,7 +45,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from sphwarp.viewer import CHROMIUM_FLAGS  # noqa: E402
+from sphwarp.ui.viewer import CHROMIUM_FLAGS  # noqa: E402
 
 CHROMIUM = os.environ.get("SPHWARP_CHROMIUM", "/usr/bin/chromium")
 SETTLE_S = 0.6  # stepping before a window opens (the stream starts, or the browser goes idle)
@@ -89,7 +89,7 @@ def worker(kind: str, scene: str, fps: float) -> None:
     sim.step(20)  # kernels loaded
     viewer = None
     if kind == "viewer":
-        from sphwarp.viewer import Viewer
+        from sphwarp.ui.viewer import Viewer
 
         viewer = Viewer(sim, port=0, fps=fps, playing=False).start()
     display = getattr(viewer, "_proc", None)  # the display process (none in an in-process viewer)
@@ -184,7 +184,7 @@ def _decoy_page(scene: str, fps: float) -> str:
     from sphwarp.scenes import build
 
     from sphwarp import load_scene
-    from sphwarp.render import colormap
+    from sphwarp.ui.render import colormap
 
     config = load_scene(scene)
     x0 = build(config).x
@@ -269,7 +269,7 @@ def first_frame(scene: str, times: int) -> list[float]:
     from playwright.sync_api import sync_playwright
 
     from sphwarp import Simulation
-    from sphwarp.viewer import Viewer
+    from sphwarp.ui.viewer import Viewer
 
     out = []
     with sync_playwright() as p:

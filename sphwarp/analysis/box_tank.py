@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..particles import FLUID
+from sphwarp.core.particles import FLUID
 
 
 def surface_profile(x: np.ndarray, body: np.ndarray, length: float, dp: float, width: float = 2.0):

@@ -21,7 +21,7 @@ Projected on k^ this is the paper's (3.12): omega^2 = (2P/rho) S1 + R rho S2 + r
 S1 = k^.M1.k^ (3.13), S2 = k^.M2.k^ (3.14), S3 = k^.S3 (3.15).
 
 ``hessian="directional"`` (default) uses H as above: the correct linearisation, confirmed by the
-direct linearisation of the solver (:mod:`sphwarp.analysis.linearise`).  ``hessian="laplacian"``
+direct linearisation of the solver (:mod:`sphwarp.experiments.linearise`).  ``hessian="laplacian"``
 replaces H[g] by the Laplacian (g'' + g'/r) I, which reproduces the paper's numbers (5.71 in (3.17),
 eps = 0.22, eps_crit ~ 0.19 at h = 1.3 dp): SPEC section 5, "Known discrepancy".
 ``r_model="constant"`` freezes R at its uniform value (the paper); ``"perturbed"`` lets
@@ -38,7 +38,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..kernels import cubic_d2wdr2_np, cubic_dwdr_np, cubic_w_np, kernel_norm
+from sphwarp.core.kernels import cubic_d2wdr2_np, cubic_dwdr_np, cubic_w_np, kernel_norm
 
 HESSIANS = ("directional", "laplacian")
 R_MODELS = ("constant", "perturbed")

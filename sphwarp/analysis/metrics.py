@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..neighbors import nearest_distances
+from sphwarp.core.neighbors import nearest_distances
 
 
 def expansion_exact(t: float, zeta0: float = 1.0, rho0: float = 1.0, c0: float = 1.0) -> dict:

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from ..neighbors import neighbor_lists
+from sphwarp.core.neighbors import neighbor_lists
 
 LINKS = (1.3, 1.5, 1.7)  # fragment link distances in units of dp
 MIN_PIECE = 10  # a "piece" is a fragment of at least this many particles (single strays excluded)

@@ -80,8 +80,8 @@ def main() -> None:
     wp.config.log_level = wp.LOG_WARNING
     from sphwarp.scenes import build
 
-    from sphwarp.bench import bench_size, lattice_overrides
     from sphwarp.config import load_scene
+    from sphwarp.experiments.bench import bench_size, lattice_overrides
 
     c = load_scene("disk", lattice_overrides(a.n))
     p = build(c)

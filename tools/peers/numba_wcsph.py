@@ -3,8 +3,9 @@
     python tools/peers/numba_wcsph.py [--n 160000] [--threads 1 2] [--xsph] [--check] [--json]
 
 Needs numba (a tool, not a dependency of sphwarp: `pip install numba` into a separate venv; see
-README.md, section Peers).  The same physics and integrator as `sphwarp bench` (the disk lattice of
-`sphwarp.bench.lattice_overrides`): 2D cubic spline, h = 1.3 dp, Tait EOS (gamma = 7, c0 = rho0 = 1),
+README.md, section Peers).  The same physics and integrator as `sphwarp bench` (the disk lattice
+of `sphwarp.experiments.bench.lattice_overrides`): 2D cubic spline, h = 1.3 dp,
+Tait EOS (gamma = 7, c0 = rho0 = 1),
 continuity density (3.2), Monaghan viscosity on approaching pairs (alpha = 0.01, beta = 0.02),
 artificial pressure (eps = 0.2, n = 4, W(dp) at the lattice spacing), optionally XSPH (4.14,
 xsph_eps = 0.5; off in `sphwarp bench`), and the paper's predictor-corrector (A4)-(A8) with two
@@ -251,7 +252,7 @@ def _sphwarp_sim(n, xsph, extra=None):
     wp.config.log_level = wp.LOG_WARNING
     wp.config.quiet = True
     from sphwarp import Simulation
-    from sphwarp.bench import lattice_overrides
+    from sphwarp.experiments.bench import lattice_overrides
 
     ov = lattice_overrides(n)
     ov["xsph"] = xsph

@@ -4,10 +4,10 @@ elliptical drop, on a chosen number of CPU threads.
     python tools/peers/sphwarp_case.py lattice [--n 160000] [--xsph] [--threads 2] [--json]
     python tools/peers/sphwarp_case.py drop [--nx 100] [--xsph] [--threads 2] [--json]
 
-``lattice`` is the `sphwarp bench` configuration (`sphwarp.bench.lattice_overrides`); ``drop`` is
+``lattice`` is the `sphwarp bench` configuration (`sphwarp.experiments.bench.lattice_overrides`); ``drop`` is
 scene `elliptical_drop` with dp = 2R / (2 nx), so nx = 100 gives ~31k particles like PySPH's
 `--nx 100`, and dt = 0.2 h / c0 as in the scene file.  Warm, best of 3 batches
-(`sphwarp.bench._timed`).
+(`sphwarp.experiments.bench._timed`).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def main() -> None:
     wp.config.log_level = wp.LOG_WARNING
     wp.config.quiet = True
     from sphwarp import Simulation
-    from sphwarp.bench import _timed, lattice_overrides
+    from sphwarp.experiments.bench import _timed, lattice_overrides
 
     if a.case == "lattice":
         ov = lattice_overrides(a.n)

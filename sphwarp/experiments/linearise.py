@@ -34,8 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..simulation import Simulation
-from .dispersion import Lattice, omega2, omega_over_cs
+from sphwarp.analysis.dispersion import Lattice, omega2, omega_over_cs
+from sphwarp.simulation import Simulation
 
 PROBE = 4  # the response is fitted over the particles with |x|, |y| <= PROBE dp
 LINEAR_LIMIT = 20.0  # dynamic check: fit while the mode amplitude is below 20x its initial value

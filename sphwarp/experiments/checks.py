@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from .analysis import metrics
-from .particles import FLUID
-from .simulation import Simulation
+from sphwarp.analysis import metrics
+from sphwarp.core.particles import FLUID
+from sphwarp.simulation import Simulation
 
 # (metric, description, reference from SPEC / the paper)
 EXPANSION_METRICS = [
@@ -38,7 +38,7 @@ def _writer(sim: Simulation, out: str | None):
     """An HDF5 run file for the figures, or None."""
     if out is None:
         return None
-    from .io import HDF5Writer
+    from sphwarp.io import HDF5Writer
 
     return HDF5Writer(out, sim, force=True)
 
@@ -151,7 +151,7 @@ def rings(
 
     import numpy as np
 
-    from .analysis import rings as rm
+    from sphwarp.analysis import rings as rm
 
     sim = Simulation.from_scene(scene, overrides, device=device)
     c = sim.config
@@ -286,10 +286,10 @@ def box_tank(
 
     import numpy as np
 
-    from .analysis import box_tank as bt
+    from sphwarp.analysis import box_tank as bt
 
     if overrides and overrides.get("box") is False:
-        from .config import ConfigError
+        from sphwarp.config import ConfigError
 
         raise ConfigError("check box_tank measures the box: box = false is for `sphwarp run` (still water)")
     sim = Simulation.from_scene("box_tank", overrides, device=device)

@@ -1,7 +1,7 @@
 """Rigid bodies made of boundary particles, coupled both ways to the fluid (SPEC section 9).
 
 A body's particles interact with the fluid (and with the walls) like the dynamic boundary
-particles of the tank (:mod:`sphwarp.rhs`): the pair loop gives each of them the acceleration
+particles of the tank (:mod:`sphwarp.core.passes`): the pair loop gives each of them the acceleration
 ``a_j`` the fluid exerts on it, which by the symmetry of (2.1) is minus the fluid's reaction.
 The body then moves by Newton-Euler in 2D (Monaghan, Kos & Issa 2003; Monaghan 2005 section 6)::
 
@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from .particles import RIGID, Particles
+from sphwarp.core.particles import RIGID, Particles
 
 wp.set_module_options({"enable_backward": False})
 

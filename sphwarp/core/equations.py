@@ -1,7 +1,7 @@
 """The paper's SPH terms, one device function per physical term (SPEC section 2).
 
 Each function computes the contribution of one neighbour b to particle a.  The stepper never
-sees these: :mod:`sphwarp.rhs` assembles the enabled ones into a single fused kernel.
+sees these: :mod:`sphwarp.core.passes` assembles the enabled ones into a single fused kernel.
 Notation: r_ab = r_a - r_b, v_ab = v_a - v_b, ``pr2`` = P/rho^2.
 """
 

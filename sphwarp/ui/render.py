@@ -147,7 +147,7 @@ def colour_bar(img: np.ndarray, lo: float, hi: float, x0: int, width: int = 16, 
 
 def frame_values(f, field: str, k: int) -> np.ndarray:
     """The colour-map values of frame k of an open run file (see viewer.field_values)."""
-    from .viewer import field_values
+    from sphwarp.ui.viewer import field_values
 
     return field_values(field, f["rho"][k], f["p"][k], f["v"][k], f["S"][k] if "S" in f else None)
 
@@ -169,7 +169,7 @@ def render_file(
     import h5py
     import imageio.v2 as imageio
 
-    from .viewer import SOLID_FIELDS
+    from sphwarp.ui.viewer import SOLID_FIELDS
 
     if field not in SOLID_FIELDS:
         raise ValueError(f"unknown field {field!r} (expected one of {', '.join(SOLID_FIELDS)})")

@@ -5,7 +5,7 @@
     sphwarp dispersion critical --rho 0.95 --h 1.3 --n 4 --angle 0 [...] [--json]
 
 Units: dp = rho0 = c0 = 1 (k in 1/dp; omega/c_s printed).  Bad values raise UsageError (one line,
-exit code 2, through :func:`sphwarp.cli.main`).
+exit code 2, through :func:`sphwarp.ui.cli.main`).
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import json
 import math
 from pathlib import Path
 
-from ..argtypes import number
-from . import dispersion as disp
+from sphwarp.analysis import dispersion as disp
+from sphwarp.ui.argtypes import number
 
 _positive = number(float, 0.0, strict=True)
 _angle = number(float)  # degrees
@@ -63,7 +63,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _lattice(args, eps: float):
-    from ..cli import UsageError
+    from sphwarp.ui.cli import UsageError
 
     kmax = args.kmax
     if kmax not in ("pi", "zone"):
@@ -96,7 +96,7 @@ def _lattice(args, eps: float):
 
 
 def _check_output(path: str | None, suffix: str, flag: str) -> None:
-    from ..cli import UsageError
+    from sphwarp.ui.cli import UsageError
 
     if path is None:
         return
@@ -136,7 +136,7 @@ def _curve(args) -> int:
         try:
             import matplotlib
         except ImportError:
-            from ..cli import UsageError
+            from sphwarp.ui.cli import UsageError
 
             raise UsageError("--png needs matplotlib: pip install 'sphwarp[figures]'") from None
         matplotlib.use("Agg")

@@ -1,7 +1,7 @@
-"""Right-hand side of the fluid equations, assembled from :mod:`sphwarp.equations`.
+"""Right-hand side of the fluid equations, assembled from :mod:`sphwarp.core.equations`.
 
 One kernel factory builds a fused per-particle gather loop over the Verlet neighbour list
-(:class:`sphwarp.neighbors.NeighborList`) (momentum (2.1) with (2.4),
+(:class:`sphwarp.core.neighbors.NeighborList`) (momentum (2.1) with (2.4),
 continuity (3.2), XSPH (4.14)) specialised at compile time by ``wp.static`` on the features a
 scene enables, so a disabled term costs nothing.  Positions are ``vec3`` in every dimension
 (unused components stay 0), which keeps a single source for 1D, 2D and 3D; the dimension only
@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import warp as wp
 
-from .eos import eos_funcs
-from .equations import (
+from sphwarp.core.eos import eos_funcs
+from sphwarp.core.equations import (
     artificial_pressure_pair,
     artificial_stress_2d,
     artificial_stress_3d,
@@ -29,9 +29,9 @@ from .equations import (
     velocity_gradient_term,
     xsph_term,
 )
-from .kernels import cubic_dwdr, cubic_w_dwdr
-from .neighbors import flag_if_moved, list_index
-from .particles import WALL
+from sphwarp.core.kernels import cubic_dwdr, cubic_w_dwdr
+from sphwarp.core.neighbors import flag_if_moved, list_index
+from sphwarp.core.particles import WALL
 
 wp.set_module_options({"enable_backward": False})
 
@@ -63,7 +63,7 @@ def eos_kernel(kind: str, boundary: bool = False):
     One pass evaluates the EOS (2.2) or (4.1) once per particle; packing what the pair loop
     reads of a neighbour into one vec4 makes that one load instead of four.  With
     ``limit2 >= 0`` the same pass does the Verlet list's displacement check
-    (:func:`sphwarp.neighbors.flag_if_moved` against ``x_ref``), which saves a pass over x.
+    (:func:`sphwarp.core.neighbors.flag_if_moved` against ``x_ref``), which saves a pass over x.
 
     With ``boundary``, a wall or rigid-body particle's density is kept >= rho0 (written back to
     the state): a boundary particle the fluid has left would otherwise go below rho0, and its
@@ -121,7 +121,7 @@ def fluid_rhs_kernel(f: Features):
     approaches and pushes it back.  Pairs within one boundary body (wall-wall, or one box's own
     particles) are skipped; pairs of a box and a wall interact, which is the box's contact with
     the tank.  A wall particle gets dv/dt = 0 and no XSPH (it never moves); a rigid particle gets
-    the pair acceleration alone, which :mod:`sphwarp.rigid` sums into its body's force and torque.
+    the pair acceleration alone, which :mod:`sphwarp.core.rigid` sums into its body's force and torque.
     Only fluid feels the body force g.
 
     Half lists (``f.half``, the CPU's choice): the list holds each pair once (b > a), and the pair's

@@ -5,7 +5,7 @@ the disk the clumping onset time (the first t with f05 > 0.01, checked every 0.0
 ``T_MAX`` = 2.08, twice the paper's 1000 steps, so that late onsets are seen) and the disorder
 onset (the first t at which a k = pi axis mode of the interior lattice exceeds 0.05 dp, with its
 polarisation: longitudinal or transverse, :func:`axis_modes`), and for the rings the
-fragments per ring (:func:`sphwarp.checks.rings`: connected components at a 1.5 dp link, "pieces"
+fragments per ring (:func:`sphwarp.experiments.checks.rings`: connected components at a 1.5 dp link, "pieces"
 of >= 10 particles).  Sweeps:
 
 - ``map``: disk onset over (eps, rho_init / rho0) at h = 1.3 dp, n = 4;
@@ -37,7 +37,7 @@ from collections.abc import Callable, Iterable, Iterator
 from functools import lru_cache
 from pathlib import Path
 
-from .accuracy import expansion_run, write_csv
+from sphwarp.experiments.accuracy import expansion_run, write_csv
 
 SWEEPS = ("map", "h", "n", "cfl", "rings")
 T_PAPER = 1.04  # the paper's 1000 steps of the disk
@@ -73,8 +73,8 @@ class StressError(Exception):
 
 # -- one job ----------------------------------------------------------------------------------------
 def _rings_row(ov: dict) -> dict:
-    from .checks import rings
-    from .simulation import SimulationError
+    from sphwarp.experiments.checks import rings
+    from sphwarp.simulation import SimulationError
 
     try:
         r = rings(ov, device="cpu", every_t=1.0)
@@ -96,8 +96,8 @@ def disk_run(overrides: dict, t_max: float = T_MAX, check_dt: float = 0.01) -> d
     ``trans_long`` then.  Blow-up is reported, never raised."""
     import numpy as np
 
-    from .analysis import metrics
-    from .simulation import Simulation, SimulationError
+    from sphwarp.analysis import metrics
+    from sphwarp.simulation import Simulation, SimulationError
 
     sim = Simulation.from_scene("disk", overrides, device="cpu")
     c = sim.config
@@ -237,7 +237,7 @@ def execute(todo: list[dict], processes: int | None = None, scheduler: str | Non
 def window(rho: float, h: float, n: float, branch: str, angle: float) -> tuple[float, float]:
     """(eps_crit, eps_max) of one branch: stable for eps_crit <= eps <= eps_max (directional
     Hessian, k over the Brillouin zone along the ray; eps_crit = inf: no eps stabilises it)."""
-    from .analysis.dispersion import Lattice, critical_eps
+    from sphwarp.analysis.dispersion import Lattice, critical_eps
 
     c = critical_eps(Lattice(rho=rho, h=h, n=n, eps=0.0, angle=angle), branch, kmax="zone", num=600)
     return c.eps_crit, c.eps_max
@@ -260,7 +260,7 @@ def growth(rho: float, h: float, n: float, eps: float) -> tuple[float, str]:
     and the diagonal at this eps, and the mode ("transverse 0 deg", ...); 0 where all are stable."""
     import numpy as np
 
-    from .analysis.dispersion import Lattice, k_grid, omega2
+    from sphwarp.analysis.dispersion import Lattice, k_grid, omega2
 
     best, mode = 0.0, "-"
     for branch in ("longitudinal", "transverse"):

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .render import colormap
+from sphwarp.ui.render import colormap
 
 FIELDS = ("pressure", "density", "speed")
 SOLID_FIELDS = (*FIELDS, "stress")  # stress: the equivalent (von Mises) deviatoric stress
@@ -341,7 +341,7 @@ class Viewer(_Waits):
         root = str(Path(__file__).resolve().parent.parent)
         code = (
             f"import sys; sys.path.insert(0, {root!r}) if {root!r} not in sys.path else None; "
-            "from sphwarp.viewer import _display_main; _display_main(*map(int, sys.argv[1:]))"
+            "from sphwarp.ui.viewer import _display_main; _display_main(*map(int, sys.argv[1:]))"
         )
         self._proc = subprocess.Popen(
             [sys.executable, "-c", code, *map(str, fds)],
@@ -374,7 +374,7 @@ class Viewer(_Waits):
         """Compile and load the pair-loop kernels with the artificial term on and off."""
         import warp as wp
 
-        from .rhs import finish_kernel, fluid_rhs_kernel
+        from sphwarp.core.passes import finish_kernel, fluid_rhs_kernel
 
         for eps in (0.0, 1.0):
             f = self.sim.features_at(eps)
@@ -646,7 +646,7 @@ class _LiveDisplay(_Display):
         return msg[1]
 
     def run(self) -> None:
-        from .analysis.metrics import clumping
+        from sphwarp.analysis.metrics import clumping
 
         asked, shown, error = False, None, None
         while True:

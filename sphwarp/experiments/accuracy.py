@@ -37,8 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import metrics
-from .simulation import Simulation, SimulationError
+from sphwarp.analysis import metrics
+from sphwarp.simulation import Simulation, SimulationError
 
 INTEGRATORS = ("paper_pc", "midpoint", "leapfrog")
 EXPANSION_DP = (0.2, 0.1, 0.05, 0.025, 0.0125, 0.00625)

@@ -13,8 +13,8 @@ import os
 import sys
 from pathlib import Path
 
-from .argtypes import number, port, positive_float, positive_int
-from .config import ConfigError, builtin_scenes, load_scene, parse_override
+from sphwarp.config import ConfigError, builtin_scenes, load_scene, parse_override
+from sphwarp.ui.argtypes import number, port, positive_float, positive_int
 
 
 class UsageError(Exception):
@@ -33,7 +33,7 @@ def _device(text: str) -> str:
 
 
 def _bench_cases(text: str) -> tuple[str, ...]:
-    from .bench import CASES
+    from sphwarp.experiments.bench import CASES
 
     cases = tuple(c.strip() for c in text.split(",") if c.strip())
     bad = [c for c in cases if c not in CASES]
@@ -167,7 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     st.add_argument("--quick", action="store_true", help="coarse grids (a few minutes on 2 cores)")
 
-    from .analysis import dispersion_cli
+    from sphwarp.ui import dispersion_cli
 
     dispersion_cli.add_parser(sub)
     return p
@@ -209,9 +209,9 @@ def _output_path(path: str, force: bool, what: str) -> Path:
 
 def _run_setup(args):
     """Validate every option of `run` and build the simulation, before any file is touched."""
-    from .config import config_from_dict
-    from .io import read_checkpoint
-    from .simulation import Simulation
+    from sphwarp.config import config_from_dict
+    from sphwarp.io import read_checkpoint
+    from sphwarp.simulation import Simulation
 
     if args.restart:
         if args.scene or args.set:
@@ -265,9 +265,9 @@ def cmd_run(args) -> int:
         return _run_view(args)
     import signal
 
-    from .io import HDF5Writer, write_checkpoint
-    from .progress import Progress
-    from .simulation import SimulationError
+    from sphwarp.io import HDF5Writer, write_checkpoint
+    from sphwarp.simulation import SimulationError
+    from sphwarp.ui.progress import Progress
 
     sim, out, ckpt = _run_setup(args)
     config = sim.config
@@ -328,8 +328,8 @@ def cmd_run(args) -> int:
 
 def _run_view(args, sim=None) -> int:
     """`run --view` / `view SCENE`: the live viewer; Ctrl-C stops it (and closes --out)."""
-    from .io import HDF5Writer
-    from .viewer import Viewer
+    from sphwarp.io import HDF5Writer
+    from sphwarp.ui.viewer import Viewer
 
     if getattr(args, "checkpoint_every", None) or getattr(args, "restart", None):
         raise UsageError("--view does not combine with --checkpoint-every or --restart")
@@ -375,7 +375,7 @@ def _run_view(args, sim=None) -> int:
 
 def cmd_view(args) -> int:
     if Path(args.scene).suffix in (".h5", ".hdf5"):
-        from .viewer import ReplayViewer
+        from sphwarp.ui.viewer import ReplayViewer
 
         if args.set:
             raise UsageError("--set applies to scenes, not to a run file")
@@ -399,8 +399,8 @@ def cmd_view(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from .progress import Progress
-    from .render import render_file
+    from sphwarp.ui.progress import Progress
+    from sphwarp.ui.render import render_file
 
     src = Path(args.file)
     if not src.is_file():
@@ -426,8 +426,8 @@ def cmd_render(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from .checks import CHECKS, COMPARE, format_table
-    from .progress import Progress
+    from sphwarp.experiments.checks import CHECKS, COMPARE, format_table
+    from sphwarp.ui.progress import Progress
 
     run, metrics = CHECKS[args.case]
     overrides = _overrides(args.set)
@@ -450,7 +450,7 @@ def cmd_check(args) -> int:
 
 def cmd_bench(args) -> int:
     if args.what == "accuracy":
-        from .accuracy import run_all
+        from sphwarp.experiments.accuracy import run_all
 
         _check_device(args.device)
         res = run_all(
@@ -478,8 +478,8 @@ def _read_bench_json(path: str) -> dict:
 
 
 def _bench_speed(args) -> int:
-    from . import bench
-    from .simulation import default_device
+    from sphwarp.experiments import bench
+    from sphwarp.simulation import default_device
 
     if args.baseline_n < 0:
         raise UsageError(f"--baseline-n must be >= 0, got {args.baseline_n}")
@@ -544,7 +544,7 @@ def _bench_speed(args) -> int:
         print(f"target {t['target']}: {t['measured']:.3f} {'met' if t['met'] else 'NOT met'}")
     info["loadavg_end"] = list(os.getloadavg())
     if args.csv:
-        from .accuracy import write_csv
+        from sphwarp.experiments.accuracy import write_csv
 
         write_csv(rows, Path(args.csv))
     if args.plot:
@@ -556,7 +556,7 @@ def _bench_speed(args) -> int:
 
 
 def cmd_stress(args) -> int:
-    from .stress import SWEEPS, StressError, run
+    from sphwarp.experiments.stress import SWEEPS, StressError, run
 
     try:
         run(
@@ -573,7 +573,7 @@ def cmd_stress(args) -> int:
 
 
 def cmd_dispersion(args) -> int:
-    from .analysis import dispersion_cli
+    from sphwarp.ui import dispersion_cli
 
     return dispersion_cli.run(args)
 

@@ -30,8 +30,8 @@ from pathlib import Path
 
 import warp as wp
 
-from . import integrators
-from .simulation import Simulation
+from sphwarp.core import integrators
+from sphwarp.simulation import Simulation
 
 CASES = ("disk", "rings")
 DEFAULT_CPU_SIZES = (2_500, 10_000, 40_000, 160_000, 640_000)
@@ -133,7 +133,7 @@ _STARTUP = (
     "import time; t0 = time.perf_counter()\n"
     "import json, os, warp as wp; wp.config.log_level = wp.LOG_WARNING\n"
     "from sphwarp import Simulation\n"
-    "from sphwarp.bench import loaded_modules\n"
+    "from sphwarp.experiments.bench import loaded_modules\n"
     "s = Simulation.from_scene({case!r}, device={device!r}); s.step(1); wp.synchronize()\n"
     "t = time.perf_counter() - t0\n"
     "d = wp.config.kernel_cache_dir\n"

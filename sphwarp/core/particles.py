@@ -78,7 +78,7 @@ def lattice(dim: int, half_width: float, dp: float) -> np.ndarray:
 
     Raises ConfigError where that grid would be empty or too large to build.
     """
-    from .config import ConfigError
+    from sphwarp.config import ConfigError
 
     cells = int(round(2.0 * half_width / dp))
     if cells < 1:
