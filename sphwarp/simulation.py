@@ -184,7 +184,7 @@ class Simulation:
         self.dim = config.dim
         self.initial = build(config)
         self.n = self.initial.n
-        self.buf = Buffers(
+        self.state = Buffers(
             self.n, self.device, xsph=config.xsph, solid=config.solid, boundary=self.initial.boundary
         )
         self._g = wp.vec3(*(list(config.g) + [0.0] * (3 - self.dim)))
@@ -247,7 +247,7 @@ class Simulation:
     def reset(self) -> None:
         """Back to the initial state at t = 0."""
         p = self.initial
-        b = self.buf
+        b = self.state
         x32 = _vec3(p.x)
         b.x.assign(wp.array(x32, dtype=wp.vec3, device=self.device))
         # the float64 remainder of the initial positions starts the drift's compensation
@@ -273,13 +273,13 @@ class Simulation:
         and the rigid particles put on their bodies."""
         if not self.initial.boundary:
             return
-        update_body_maps(self.buf.perm, self._codes, self.buf.kind, self.rigid)
+        update_body_maps(self.state.perm, self._codes, self.state.kind, self.rigid)
         if self.rigid is not None:
-            self.rigid.pose(self.buf.x, self.buf.v)
+            self.rigid.pose(self.state.x, self.state.v)
 
     def motions(self) -> list[Motion]:
         """What the integrators move: the particles, then the rigid bodies if any."""
-        b = self.buf
+        b = self.state
         out = [Motion(b.x, b.x0, b.xc, b.xc0, b.v, b.v0, b.F0, b.F, self.xsph(b.W0), self.xsph(b.W))]
         if self.rigid is not None:
             r = self.rigid
@@ -288,13 +288,13 @@ class Simulation:
 
     def swap_start(self) -> None:
         """The state becomes the step's start state (particles and bodies); see integrators.save_start."""
-        self.buf.swap_start()
+        self.state.swap_start()
         if self.rigid is not None:
             self.rigid.swap_start()
 
     def swap_derivatives(self) -> None:
         """The predicted-state derivatives become the next step's start ones (particles and bodies)."""
-        self.buf.swap_derivatives()
+        self.state.swap_derivatives()
         if self.rigid is not None:
             self.rigid.swap()
 
@@ -302,26 +302,26 @@ class Simulation:
         """A device array in the particles' original order (undoing the cell sort)."""
         a = arr.numpy()
         out = np.empty_like(a)
-        out[self.buf.perm.numpy()] = a
+        out[self.state.perm.numpy()] = a
         return out
 
     def positions(self) -> np.ndarray:
-        return self._host(self.buf.x)[:, : self.dim]
+        return self._host(self.state.x)[:, : self.dim]
 
     def velocities(self) -> np.ndarray:
-        return self._host(self.buf.v)[:, : self.dim]
+        return self._host(self.state.v)[:, : self.dim]
 
     def densities(self) -> np.ndarray:
-        return self._host(self.buf.rho)
+        return self._host(self.state.rho)
 
     def masses(self) -> np.ndarray:
-        return self._host(self.buf.m)
+        return self._host(self.state.m)
 
     def stresses(self) -> np.ndarray:
         """The deviatoric stress S, (N, D, D) in the original order (solid scenes only)."""
-        if not self.buf.solid:
+        if not self.state.solid:
             raise ValueError(f"scene {self.config.scene!r} is not a solid: it has no stress")
-        return self._host(self.buf.S)[:, : self.dim, : self.dim]
+        return self._host(self.state.S)[:, : self.dim, : self.dim]
 
     @property
     def body(self) -> np.ndarray | None:
@@ -330,7 +330,7 @@ class Simulation:
 
     def pressures(self) -> np.ndarray:
         """P from the current densities (the EOS pass is run afresh)."""
-        b = self.buf
+        b = self.state
         self._eos_pass(b.rho, b.x)
         return self._host(b.p)
 
@@ -340,7 +340,7 @@ class Simulation:
         Shapes (N, D) for x, v; (N,) for rho, m; (N, D, D) for the deviatoric stress S (solids).
         Derivatives are re-evaluated at the next step.
         """
-        b = self.buf
+        b = self.state
         perm = b.perm.numpy()
         if S is not None:
             if not b.solid:
@@ -364,6 +364,33 @@ class Simulation:
                 b.xc.assign(_vec3(value - host[:, : self.dim])[perm])
         self.derivatives_valid = False
         self.nlist.invalidate()
+
+    def derivatives(self) -> dict[str, np.ndarray]:
+        """The right-hand side at the current state, in the original order, as float64.
+
+        ``dvdt`` (N, D) = (2.1) (or (4.11) for solids) + g, ``drhodt`` (N,) = (3.2), and where the
+        scene uses them ``xsph`` (N, D) = the XSPH correction (4.14) and ``dSdt`` (N, D, D) = the
+        Jaumann rate (4.8).  Computed in the predicted-state work arrays: the state is not changed.
+        """
+        b = self.state
+        self.evaluate(b.x, b.v, b.rho, b.F, b.D, b.W, b.S, b.dS)
+        d = self.dim
+        out = {"dvdt": self._host(b.F)[:, :d], "drhodt": self._host(b.D)}
+        if self.config.xsph:
+            out["xsph"] = self._host(b.W)[:, :d]
+        if b.solid:
+            out["dSdt"] = self._host(b.dS)[:, :d, :d]
+        return {k: v.astype(np.float64) for k, v in out.items()}
+
+    def precompile(self, eps: float | None = None) -> None:
+        """Compile (or load from the cache) every kernel this simulation runs at ``eps`` (default: its
+        own), so that switching the artificial pressure on or off later does not stall a step."""
+        f = self.features_at(self.eps if eps is None else eps)
+        kernels = [fluid_rhs_kernel(f)] + ([finish_kernel(f)] if f.half else [])
+        if f.solid:
+            kernels.append(solid_stress_kernel(f))
+        for k in kernels:
+            wp.load_module(k.module, device=self.device)
 
     def set_eps(self, eps: float) -> None:
         """Change the artificial-pressure epsilon from the next evaluation on."""
@@ -391,7 +418,7 @@ class Simulation:
         the interior runs at h ~ 1.3-1.4 of its own spacing late in the expansion.
         """
         self._reduce.assign(np.array([np.inf, -np.inf, 0.0], dtype=np.float32))
-        wp.launch(_extent_and_volume, self.n, inputs=[x, self.buf.m, rho, self._reduce], device=self.device)
+        wp.launch(_extent_and_volume, self.n, inputs=[x, self.state.m, rho, self._reduce], device=self.device)
         lo, hi, vol = (float(r) for r in self._reduce.numpy())
         self.dp = (hi - lo) / (self.n - 1) if self.dim == 1 else (vol / self.n) ** (1.0 / self.dim)
         self.h = self.config.h_over_dp * self.dp
@@ -429,17 +456,17 @@ class Simulation:
             nl.rebuild(x, support)
             self._pair_passes(x, v, F, D, W, S, dS)
         if self.rigid is not None:
-            self.rigid.accelerations(x, self.buf.m, F, self.rigid.A if A is None else A)
+            self.rigid.accelerations(x, self.state.m, F, self.rigid.A if A is None else A)
 
     def _pair_passes(self, x, v, F, D, W, S, dS) -> None:
-        if self.buf.solid:
+        if self.state.solid:
             self._solid_pass(x, v, S, dS)
         self._interact(x, v, F, D, W)
 
     def _eos_pass(self, rho: wp.array, x: wp.array, limit2: float | None = None) -> None:
         """The EOS pass; with ``limit2``, also the Verlet list's displacement check at ``x``."""
         c = self.config
-        b = self.buf
+        b = self.state
         nl = self.nlist
         check = [x, nl.x_ref, -1.0 if limit2 is None else limit2, nl.moved_flag]
         args = [rho, b.m, b.kind, c.rho0, c.c0, c.gamma, *check, b.p, b.aux]
@@ -464,7 +491,7 @@ class Simulation:
 
     def _solid_pass(self, x, v, S, dS) -> None:
         """Velocity gradient, dS/dt (4.8), sigma/rho^2 and the artificial stress R (4.12) per particle."""
-        b, nl = self.buf, self.nlist
+        b, nl = self.state, self.nlist
         kernel = solid_stress_kernel(self.features)
         args = [x, v, b.aux, b.p, S, self.h, kernel_norm(self.dim, self.h), float(self.config.mu), self.eps]
 
@@ -506,9 +533,9 @@ class Simulation:
         f = self.features
         kernel = fluid_rhs_kernel(f)
         nl = self.nlist
-        args = [x, v, self.buf.aux, self.buf.kind, h, norm, inv_w_dp, self.eps, c.n, int(c.pos_rule)]
+        args = [x, v, self.state.aux, self.state.kind, h, norm, inv_w_dp, self.eps, c.n, int(c.pos_rule)]
         args += [c.alpha, c.beta]
-        args += [c.xsph_eps, self._g, self.buf.sig, self.buf.rart]
+        args += [c.xsph_eps, self._g, self.state.sig, self.state.rart]
         if f.half:
             for part in self._parts:
                 part.zero_()
@@ -525,7 +552,7 @@ class Simulation:
 
         self._split(launch)
         if f.half:
-            inputs = [*self._parts, self.buf.kind, self._g, c.xsph_eps, F, D, W]
+            inputs = [*self._parts, self.state.kind, self._g, c.xsph_eps, F, D, W]
             wp.launch(finish_kernel(f), self.n, inputs=inputs, device=self.device)
 
     def xsph(self, W: wp.array):
@@ -547,7 +574,7 @@ class Simulation:
         wp.launch(
             self._signal,
             self.n,
-            inputs=[self.buf.v, self.buf.rho, c.rho0, c.c0, c.gamma, self._reduce],
+            inputs=[self.state.v, self.state.rho, c.rho0, c.c0, c.gamma, self._reduce],
             device=self.device,
         )
         cmax, vmax, _ = (float(r) for r in self._reduce.numpy())
@@ -558,7 +585,7 @@ class Simulation:
 
         Physics is unchanged up to summation order; :meth:`positions` etc. undo the order.
         """
-        b = self.buf
+        b = self.state
         grid = self.nlist.grid
         grid.build(b.x, 2.0 * self.h)
         gid = wp.uint64(grid.id)
@@ -587,7 +614,7 @@ class Simulation:
             h = dt if dt is not None else self.stable_dt()
             self.integrator.step(self, h)
             if self.rigid is not None:
-                self.rigid.pose(self.buf.x, self.buf.v)  # the integrator moved them as if free
+                self.rigid.pose(self.state.x, self.state.v)  # the integrator moved them as if free
             self.t += h
             self.step_count += 1
             self.last_dt = h
@@ -619,7 +646,7 @@ class Simulation:
         """
         self._bad.fill_(self.n)
         lo, hi = self._rho_range
-        b = self.buf
+        b = self.state
         wp.launch(
             _health,
             self.n,
@@ -652,7 +679,7 @@ class Simulation:
 
     def rollback(self) -> None:
         """Return to the start of the last step (its state is kept in x0, v0, rho0)."""
-        b = self.buf
+        b = self.state
         wp.copy(b.x, b.x0)
         wp.copy(b.xc, b.xc0)
         wp.copy(b.v, b.v0)
@@ -676,7 +703,7 @@ class Simulation:
         """
         c = self.config
         self._reduce.zero_()
-        b = self.buf
+        b = self.state
         wp.launch(
             self._signal, self.n, inputs=[b.v, b.rho, c.rho0, c.c0, c.gamma, self._reduce], device=self.device
         )
@@ -686,7 +713,7 @@ class Simulation:
     def memory_bytes(self) -> dict:
         """Device bytes held by this simulation: state and work arrays (with the half lists' rows of
         shares), neighbour list, hash grid."""
-        b, nl = self.buf, self.nlist
+        b, nl = self.state, self.nlist
         arrays = [v for v in vars(b).values() if isinstance(v, wp.array)]
         state = sum(a.capacity for a in arrays) + sum(a.capacity for a in self._parts)
         nlist = nl.counts.capacity + nl.nbrs.capacity + nl.x_ref.capacity
@@ -706,7 +733,7 @@ class Simulation:
     # -- checkpoints -------------------------------------------------------------------------------
     def snapshot(self) -> tuple[dict, dict]:
         """Everything needed to continue this run bit for bit: device arrays (slot order) and scalars."""
-        b, nl = self.buf, self.nlist
+        b, nl = self.state, self.nlist
         arrays = {"x": b.x, "xc": b.xc, "v": b.v, "rho": b.rho, "m": b.m, "perm": b.perm}
         if b.solid:
             arrays["S"] = b.S
@@ -735,7 +762,7 @@ class Simulation:
 
     def restore(self, arrays: dict, scalars: dict) -> None:
         """Load a :meth:`snapshot` (of a simulation of the same config)."""
-        b, nl = self.buf, self.nlist
+        b, nl = self.state, self.nlist
         if arrays["x"].shape[0] != self.n:
             raise ValueError(f"snapshot has {arrays['x'].shape[0]} particles, this simulation {self.n}")
         for name in ("x", "v", "rho", "m", "perm") + (("S",) if b.solid else ()):

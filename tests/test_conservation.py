@@ -76,13 +76,13 @@ def test_galilean_invariance(make_sim):
     sim = make_sim("disk", {"noise": 0.3, "seed": 3})
     v = np.zeros((sim.n, 3), dtype=np.float32)
     v[:, 0], v[:, 1] = 0.3, -0.2  # Galilean boost: v_ab = 0 for every pair
-    sim.buf.v.assign(v)
+    sim.state.v.assign(v)
     sim.derivatives_valid = False
-    b = sim.buf
+    b = sim.state
     sim.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0)
     assert np.abs(b.D0.numpy()).max() == 0.0
     f_boost = b.F0.numpy().copy()
-    sim.buf.v.zero_()
+    sim.state.v.zero_()
     sim.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0)
     np.testing.assert_array_equal(f_boost, b.F0.numpy())
     assert np.abs(f_boost).max() > 0.0
@@ -122,7 +122,7 @@ def test_simulations_do_not_interfere(make_sim):
 
 def _initial_rhs(make_sim, overrides):
     sim = make_sim("disk", {"noise": 0.3, "seed": 3, **overrides})
-    b = sim.buf
+    b = sim.state
     sim.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0)
     return b.F0.numpy()[:, :2].astype(np.float64)  # no step taken: arrays still in particle order
 
@@ -157,7 +157,7 @@ def test_cell_sort_is_transparent(make_sim, integrator, pc_evals):
         sim.run(steps=30)
         runs.append(sim)
     unsorted, s = runs
-    assert not np.array_equal(s.buf.perm.numpy(), np.arange(s.n))  # it really reordered
+    assert not np.array_equal(s.state.perm.numpy(), np.arange(s.n))  # it really reordered
     np.testing.assert_array_equal(s.masses(), masses)
     dp = s.config.dp
     np.testing.assert_allclose(s.positions(), unsorted.positions(), rtol=0, atol=2e-5 * dp)
@@ -171,7 +171,7 @@ def test_set_state_after_sorting_round_trips(make_sim):
     sim = make_sim("disk", {"noise": 0.3, "seed": 3})
     sim.sort_every = 1
     sim.run(steps=3)
-    assert not np.array_equal(sim.buf.perm.numpy(), np.arange(sim.n))
+    assert not np.array_equal(sim.state.perm.numpy(), np.arange(sim.n))
     rng = np.random.default_rng(2)
     v = rng.standard_normal((sim.n, 2))
     rho = 0.98 + 0.01 * rng.random(sim.n)
@@ -242,7 +242,7 @@ def test_half_lists_match_full_lists(device, scene, overrides):
     for sim in sims:
         sim.set_state(v=v, rho=rho)
         integrators.evaluate(sim, start=True)
-        b = sim.buf
+        b = sim.state
         out.append([sim._host(b.F0), sim._host(b.D0)] + ([sim._host(b.W0)] if sim.config.xsph else []))
     assert sims[1].nlist.half and not sims[0].nlist.half
     pairs = [int(sim.nlist.counts.numpy().sum()) for sim in sims]

@@ -80,10 +80,10 @@ def test_blow_up_stops_with_exit_3_and_last_good_state(tmp_path, capsys):
 def test_blow_up_detection_names_the_cause(device):
     sim = Simulation.from_scene("disk", {"eps": 0.2}, device=device)
     sim.run(steps=2)
-    slot = int(np.argwhere(sim.buf.perm.numpy() == 17)[0][0])
-    raw = sim.buf.v.numpy()
+    slot = int(np.argwhere(sim.state.perm.numpy() == 17)[0][0])
+    raw = sim.state.v.numpy()
     raw[slot, 0] = np.nan  # set_state refuses NaN, so write the device array directly
-    sim.buf.v.assign(raw)
+    sim.state.v.assign(raw)
     with pytest.raises(SimulationError, match="non-finite .* particle 17"):
         sim.check_health()
     v = sim.velocities()
@@ -104,9 +104,9 @@ def test_blow_up_detection_non_finite_stress(device):
     sim = Simulation.from_scene("rings", {"r_inner": 0.5, "r_outer": 1.0}, device=device)
     sim.run(steps=1)
     sim.check_health()
-    raw = sim.buf.S.numpy()
+    raw = sim.state.S.numpy()
     raw[3, 0, 1] = np.inf  # on the device, never copied to the host by the check
-    sim.buf.S.assign(raw)
+    sim.state.S.assign(raw)
     with pytest.raises(SimulationError, match="non-finite stress S"):
         sim.check_health()
 

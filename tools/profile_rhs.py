@@ -24,7 +24,7 @@ def profile(n: int, device: str, sort_every: int, block_dim: int = 256) -> dict:
         "disk", lattice_overrides(n), device=device, sort_every=sort_every, block_dim=block_dim
     )
     sim.step(2)
-    b = sim.buf
+    b = sim.state
 
     def build():
         sim.nlist.build(b.x, 2.0 * sim.h * (1.0 + sim.nlist.skin))

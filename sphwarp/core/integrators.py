@@ -6,7 +6,7 @@ step's start state in ``x0, v0, rho0`` (for a rollback after a blow-up), using o
 drift :func:`move` (compensated summation of the positions), so the algorithms read like the
 paper's equations.  Every field "integrated like rho" (SPEC section 4:
 rho, and the deviatoric stress S of a solid) is advanced by the same lines, over
-``sim.buf.density_like()``, and every set of moving things (the particles, and a scene's rigid
+``sim.state.density_like()``, and every set of moving things (the particles, and a scene's rigid
 bodies by their generalised coordinates) by the same lines over ``sim.motions()``.  Drift
 velocities are the XSPH ones (4.14) where the scene enables XSPH (``move`` adds the
 correction), else the velocity itself.
@@ -101,7 +101,7 @@ def move(out, out_c, x, x_c, v, dv, cv: float, f, cf: float) -> None:
 def evaluate(sim, start: bool) -> None:
     """The right-hand side at the current state into the start-of-step (F0, D0, W0, dS0, rigid A0)
     or the predicted-state (F, D, W, dS, rigid A) derivatives."""
-    s = sim.buf
+    s = sim.state
     A = None if sim.rigid is None else (sim.rigid.A0 if start else sim.rigid.A)
     if start:
         sim.evaluate(s.x, s.v, s.rho, s.F0, s.D0, s.W0, s.S, s.dS0, A=A)
@@ -134,7 +134,7 @@ class PaperPC:
         self.evals = evals
 
     def step(self, sim, dt: float) -> None:
-        s = sim.buf
+        s = sim.state
         if not sim.derivatives_valid:
             evaluate(sim, start=True)
         save_start(sim)
@@ -166,7 +166,7 @@ class MidpointPC:
     evals = 2
 
     def step(self, sim, dt: float) -> None:
-        s = sim.buf
+        s = sim.state
         evaluate(sim, start=True)
         save_start(sim)
         for m in sim.motions():
@@ -196,7 +196,7 @@ class LeapfrogPC:
     evals = 1
 
     def step(self, sim, dt: float) -> None:
-        s = sim.buf
+        s = sim.state
         if not sim.derivatives_valid:  # first step: derivatives at the initial state
             evaluate(sim, start=True)
         save_start(sim)  # the step's start state, kept for a rollback

@@ -312,7 +312,7 @@ class Viewer(_Waits):
         self._threads: list[threading.Thread] = []
         self._generation = 0  # counts resets: the display redraws a reset even at an unchanged step
         self.precompile()
-        layout = _layout(sim.n, sim.dim, sim.buf.solid)
+        layout = _layout(sim.n, sim.dim, sim.state.solid)
         x0, pad = sim.initial.x, 2.0 * sim.config.dp
         spec = {
             "dim": sim.dim,
@@ -324,7 +324,7 @@ class Viewer(_Waits):
             "fps": min(float(fps), 20.0),
             "title": f"**{sim.config.scene}** — {sim.n} particles, {sim.dim}D, {sim.device}",
             "n": sim.n,
-            "solid": sim.buf.solid,
+            "solid": sim.state.solid,
             "eps": float(sim.eps),
             "playing": playing,
             "layout": layout,
@@ -372,15 +372,8 @@ class Viewer(_Waits):
 
     def precompile(self) -> None:
         """Compile and load the pair-loop kernels with the artificial term on and off."""
-        import warp as wp
-
-        from sphwarp.core.passes import finish_kernel, fluid_rhs_kernel
-
         for eps in (0.0, 1.0):
-            f = self.sim.features_at(eps)
-            kernels = [fluid_rhs_kernel(f)] + ([finish_kernel(f)] if f.half else [])
-            for kernel in kernels:
-                wp.load_module(kernel.module, device=self.sim.device)
+            self.sim.precompile(eps)
 
     # -- commands (run on the simulation thread, between steps) ----------------------------------
     def _command(self, fn: Callable[[], None]) -> None:

@@ -279,7 +279,7 @@ def check(n=3000, seed=1, steps=20) -> dict:
         v = 0.05 * c.c0 * rng.standard_normal((sim.n, 2))
         rho = c.rho_init * (1.0 + 0.01 * rng.standard_normal(sim.n))
         sim.set_state(v=v, rho=rho)
-        b = sim.buf
+        b = sim.state
         sim.evaluate(b.x, b.v, b.rho, b.F, b.D, b.W)
         wp.synchronize()
         F, D = sim._host(b.F)[:, :2], sim._host(b.D)
