@@ -79,11 +79,11 @@ def test_galilean_invariance(make_sim):
     sim.state.v.assign(v)
     sim.derivatives_valid = False
     b = sim.state
-    sim.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0)
+    sim.rhs.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0)
     assert np.abs(b.D0.numpy()).max() == 0.0
     f_boost = b.F0.numpy().copy()
     sim.state.v.zero_()
-    sim.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0)
+    sim.rhs.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0)
     np.testing.assert_array_equal(f_boost, b.F0.numpy())
     assert np.abs(f_boost).max() > 0.0
 
@@ -123,7 +123,7 @@ def test_simulations_do_not_interfere(make_sim):
 def _initial_rhs(make_sim, overrides):
     sim = make_sim("disk", {"noise": 0.3, "seed": 3, **overrides})
     b = sim.state
-    sim.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0)
+    sim.rhs.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0)
     return b.F0.numpy()[:, :2].astype(np.float64)  # no step taken: arrays still in particle order
 
 
@@ -241,9 +241,9 @@ def test_half_lists_match_full_lists(device, scene, overrides):
     out = []
     for sim in sims:
         sim.set_state(v=v, rho=rho)
-        integrators.evaluate(sim, start=True)
+        sim.system.evaluate(start=True)
         b = sim.state
-        out.append([sim._host(b.F0), sim._host(b.D0)] + ([sim._host(b.W0)] if sim.config.xsph else []))
+        out.append([sim.state.to_host(b.F0), sim.state.to_host(b.D0)] + ([sim.state.to_host(b.W0)] if sim.config.xsph else []))
     assert sims[1].nlist.half and not sims[0].nlist.half
     pairs = [int(sim.nlist.counts.numpy().sum()) for sim in sims]
     assert 2 * pairs[1] == pairs[0]  # each pair once

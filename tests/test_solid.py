@@ -114,8 +114,8 @@ def _lattice(mu=0.22):
 def _rates(sim, v, S=None):
     sim.set_state(v=v, S=S)
     b = sim.state
-    sim.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0, b.S, b.dS0)
-    ds = sim._host(b.dS0)
+    sim.rhs.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0, b.S, b.dS0)
+    ds = sim.state.to_host(b.dS0)
     inner = np.all(np.abs(sim.positions()) < 6.0, axis=1)  # > 2h from the free edges
     return ds[inner], inner
 

@@ -33,13 +33,13 @@ def profile(n: int, device: str, sort_every: int, block_dim: int = 256) -> dict:
         sim.nlist.ensure(b.x, 2.0 * sim.h)
 
     def eos():
-        sim._eos_pass(b.rho, b.x)
+        sim.rhs.eos(b.rho, b.x)
 
     def interact():
-        sim._interact(b.x, b.v, b.F, b.D, b.W)
+        sim.rhs.pair_passes(b.x, b.v, b.F, b.D, b.W)
 
     def rhs():
-        sim.evaluate(b.x, b.v, b.rho, b.F, b.D, b.W)
+        sim.rhs.evaluate(b.x, b.v, b.rho, b.F, b.D, b.W)
 
     def step():
         sim.step(1)

@@ -1,20 +1,22 @@
 """Time integrators (paper Appendix (A1)-(A8) and the two variants of section 4).
 
-Each integrator advances a :class:`sphwarp.simulation.Simulation` by one step of ``dt``, leaving the
-step's start state in ``x0, v0, rho0`` (for a rollback after a blow-up), using only
-``sim.evaluate`` (the right-hand side), the linear-combination kernel :func:`lincomb` and the
-drift :func:`move` (compensated summation of the positions), so the algorithms read like the
-paper's equations.  Every field "integrated like rho" (SPEC section 4:
-rho, and the deviatoric stress S of a solid) is advanced by the same lines, over
-``sim.state.density_like()``, and every set of moving things (the particles, and a scene's rigid
-bodies by their generalised coordinates) by the same lines over ``sim.motions()``.  Drift
-velocities are the XSPH ones (4.14) where the scene enables XSPH (``move`` adds the
-correction), else the velocity itself.
+Each integrator advances a :class:`System` by one step of ``dt``, leaving the step's start state
+in ``x0, v0, rho0`` (for a rollback after a blow-up), using only ``system.evaluate`` (the
+right-hand side), the linear-combination kernel :func:`lincomb` and the drift :func:`move`
+(compensated summation of the positions), so the algorithms read like the paper's equations.
+Every field "integrated like rho" (rho, and the deviatoric stress S of a solid; paper section 4)
+is advanced by the same lines, over ``system.density_like()``, and every set of moving things
+(the particles, and a scene's rigid bodies by their generalised coordinates) by the same lines
+over ``system.motions()``.  Drift velocities are the XSPH ones (4.14) where the scene enables
+XSPH (``move`` adds the correction), else the velocity itself.
+
+``step(system, dt, valid)`` takes whether the start-of-step derivatives (F0, D0, ...) already
+hold the right-hand side at the current state, and returns whether they do after the step.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import warp as wp
@@ -98,25 +100,28 @@ def move(out, out_c, x, x_c, v, dv, cv: float, f, cf: float) -> None:
     wp.launch(_DRIFT[dv is not None], dim=out.shape[0], inputs=inputs, device=out.device)
 
 
-def evaluate(sim, start: bool) -> None:
-    """The right-hand side at the current state into the start-of-step (F0, D0, W0, dS0, rigid A0)
-    or the predicted-state (F, D, W, dS, rigid A) derivatives."""
-    s = sim.state
-    A = None if sim.rigid is None else (sim.rigid.A0 if start else sim.rigid.A)
-    if start:
-        sim.evaluate(s.x, s.v, s.rho, s.F0, s.D0, s.W0, s.S, s.dS0, A=A)
-    else:
-        sim.evaluate(s.x, s.v, s.rho, s.F, s.D, s.W, s.S, s.dS, A=A)
+class System(Protocol):
+    """What an integrator advances (:class:`sphwarp.core.system.ParticleSystem`)."""
+
+    def motions(self) -> list: ...
+
+    def density_like(self) -> list[tuple]: ...
+
+    def evaluate(self, start: bool) -> None: ...
+
+    def swap_start(self) -> None: ...
+
+    def swap_derivatives(self) -> None: ...
 
 
-def save_start(sim) -> None:
+def save_start(system: System) -> None:
     """x0 (with its compensation xc0), v0 of every motion set and q0 of every density-like q = the
     current state (the step's start).
 
     By exchanging the arrays, not copying them: every integrator below then writes x, xc, v and
     q afresh from the start state, never updating them in place first.
     """
-    sim.swap_start()
+    system.swap_start()
 
 
 class PaperPC:
@@ -133,26 +138,24 @@ class PaperPC:
     def __init__(self, evals: int = 2):
         self.evals = evals
 
-    def step(self, sim, dt: float) -> None:
-        s = sim.state
-        if not sim.derivatives_valid:
-            evaluate(sim, start=True)
-        save_start(sim)
-        for m in sim.motions():
+    def step(self, system: System, dt: float, valid: bool) -> bool:
+        if not valid:
+            system.evaluate(start=True)
+        save_start(system)
+        for m in system.motions():
             move(m.x, m.xc, m.x0, m.xc0, m.v0, m.W0, dt, m.F0, 0.5 * dt * dt)  # (A5)
             lincomb(m.v, m.v0, m.F0, dt, m.F0, 0.0)  # (A4)
-        for q, q0, dq0, _ in s.density_like():
+        for q, q0, dq0, _ in system.density_like():
             lincomb(q, q0, dq0, dt, dq0, 0.0)  # (A6): rho = rho0 + dt D0 (and S likewise)
-        evaluate(sim, start=False)
-        for m in sim.motions():
+        system.evaluate(start=False)
+        for m in system.motions():
             lincomb(m.v, m.v, m.F, 0.5 * dt, m.F0, -0.5 * dt)  # (A7)
-        for q, _, dq0, dq in s.density_like():
+        for q, _, dq0, dq in system.density_like():
             lincomb(q, q, dq, 0.5 * dt, dq0, -0.5 * dt)  # (A8): rho += dt/2 (D - D0)
         if self.evals == 1:
-            sim.swap_derivatives()
-            sim.derivatives_valid = True
-        else:
-            sim.derivatives_valid = False
+            system.swap_derivatives()
+            return True
+        return False
 
 
 class MidpointPC:
@@ -165,22 +168,21 @@ class MidpointPC:
     name = "midpoint"
     evals = 2
 
-    def step(self, sim, dt: float) -> None:
-        s = sim.state
-        evaluate(sim, start=True)
-        save_start(sim)
-        for m in sim.motions():
+    def step(self, system: System, dt: float, valid: bool) -> bool:
+        system.evaluate(start=True)
+        save_start(system)
+        for m in system.motions():
             move(m.x, m.xc, m.x0, m.xc0, m.v0, m.W0, 0.5 * dt, m.F0, 0.0)
             lincomb(m.v, m.v0, m.F0, 0.5 * dt, m.F0, 0.0)
-        for q, q0, dq0, _ in s.density_like():
+        for q, q0, dq0, _ in system.density_like():
             lincomb(q, q0, dq0, 0.5 * dt, dq0, 0.0)
-        evaluate(sim, start=False)
-        for m in sim.motions():
+        system.evaluate(start=False)
+        for m in system.motions():
             move(m.x, m.xc, m.x0, m.xc0, m.v, m.W, dt, m.F, 0.0)
             lincomb(m.v, m.v0, m.F, dt, m.F, 0.0)
-        for q, q0, _, dq in s.density_like():
+        for q, q0, _, dq in system.density_like():
             lincomb(q, q0, dq, dt, dq, 0.0)
-        sim.derivatives_valid = False
+        return False
 
 
 class LeapfrogPC:
@@ -195,25 +197,24 @@ class LeapfrogPC:
     name = "leapfrog"
     evals = 1
 
-    def step(self, sim, dt: float) -> None:
-        s = sim.state
-        if not sim.derivatives_valid:  # first step: derivatives at the initial state
-            evaluate(sim, start=True)
-        save_start(sim)  # the step's start state, kept for a rollback
-        for m in sim.motions():
+    def step(self, system: System, dt: float, valid: bool) -> bool:
+        if not valid:  # first step: derivatives at the initial state
+            system.evaluate(start=True)
+        save_start(system)  # the step's start state, kept for a rollback
+        for m in system.motions():
             move(m.x, m.xc, m.x0, m.xc0, m.v0, m.W0, 0.5 * dt, m.F0, 0.0)  # r_1/2
             lincomb(m.v, m.v0, m.F0, 0.5 * dt, m.F0, 0.0)
-        for q, q0, dq0, _ in s.density_like():
+        for q, q0, dq0, _ in system.density_like():
             lincomb(q, q0, dq0, 0.5 * dt, dq0, 0.0)
-        evaluate(sim, start=False)
-        for m in sim.motions():
+        system.evaluate(start=False)
+        for m in system.motions():
             lincomb(m.v, m.v0, m.F, dt, m.F, 0.0)
-        for q, q0, _, dq in s.density_like():
+        for q, q0, _, dq in system.density_like():
             lincomb(q, q0, dq, dt, dq, 0.0)
-        for m in sim.motions():
+        for m in system.motions():
             move(m.x, m.xc, m.x, m.xc, m.v, m.W, 0.5 * dt, m.F, 0.0)
-        sim.swap_derivatives()
-        sim.derivatives_valid = True
+        system.swap_derivatives()
+        return True
 
 
 def make_integrator(name: str, pc_evals: int = 2):

@@ -10,6 +10,7 @@ anywhere in space.  The dimensions are sized from the domain and
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import warp as wp
@@ -104,6 +105,72 @@ def list_index(a: int, j: int, n: int, capacity: int, col_major: int):
     return a * capacity + j
 
 
+@wp.struct
+class Neighbours:
+    """What a pair loop needs to find the neighbours of a particle (:func:`pair_loop`): the hash
+    grid (plain grid queries) or the Verlet list's rows (``counts``, ``nbrs``, their ``capacity``
+    and layout)."""
+
+    grid: wp.uint64
+    counts: wp.array(dtype=int)
+    nbrs: wp.array(dtype=int)
+    capacity: int
+    col_major: int
+
+
+def pair_loop(verlet: bool, boundary: bool, visit):
+    """The one neighbour loop of every pass: a ``@wp.func`` that folds ``visit`` over the neighbours
+    b of particle a with 0 < |r_ab| < 2h.
+
+    ``visit(pa, acc, b, r_ab, r2, ctx) -> acc``: ``pa`` holds what the pass knows of a, ``acc`` its
+    running sums, ``ctx`` its inputs (any Warp structs the pass defines).  Neighbours come from the
+    Verlet list (``verlet``: it holds no self-pair) or from a hash-grid query (which finds a itself,
+    skipped).  With ``boundary``, two particles of one boundary body (a wall, or one rigid body)
+    never interact: ``kind`` holds each slot's body code (0 for fluid, which interacts with all).
+    """
+
+    @wp.func
+    def loop(
+        nb: Neighbours,
+        a: int,
+        xa: wp.vec3,
+        x: wp.array(dtype=wp.vec3),
+        kind: wp.array(dtype=int),
+        h: float,
+        pa: Any,
+        acc: Any,
+        ctx: Any,
+    ):
+        support2 = 4.0 * h * h
+        k_a = int(0)
+        if wp.static(boundary):
+            k_a = kind[a]
+        if wp.static(verlet):
+            n_all = x.shape[0]
+            for j in range(nb.counts[a]):
+                b = nb.nbrs[list_index(a, j, n_all, nb.capacity, nb.col_major)]
+                r_ab = xa - x[b]
+                r2 = wp.dot(r_ab, r_ab)
+                if wp.static(boundary):
+                    if k_a != 0 and kind[b] == k_a:
+                        r2 = support2  # out of reach: no self-interaction of a wall or a box
+                if r2 < support2 and r2 > 0.0:
+                    acc = visit(pa, acc, b, r_ab, r2, ctx)
+        else:
+            for b in wp.hash_grid_query(nb.grid, xa, 2.0 * h):
+                if b != a:
+                    r_ab = xa - x[b]
+                    r2 = wp.dot(r_ab, r_ab)
+                    if wp.static(boundary):
+                        if k_a != 0 and kind[b] == k_a:
+                            r2 = support2
+                    if r2 < support2 and r2 > 0.0:
+                        acc = visit(pa, acc, b, r_ab, r2, ctx)
+        return acc
+
+    return loop
+
+
 class NeighborList:
     """Verlet neighbour list built from hash-grid queries (cell width = the list radius).
 
@@ -148,6 +215,36 @@ class NeighborList:
 
     def invalidate(self) -> None:
         self.valid = False
+
+    def neighbours(self) -> Neighbours:
+        """The current list (or, before any build, the grid alone) as a pair loop reads it."""
+        nb = Neighbours()
+        nb.grid = self.grid.id
+        nb.counts = self.counts
+        nb.nbrs = self.nbrs
+        nb.capacity = self.capacity
+        nb.col_major = self.col_major
+        return nb
+
+    def snapshot(self) -> tuple[dict, dict]:
+        """The list as a checkpoint keeps it: arrays (only while valid) and scalars."""
+        arrays = {}
+        if self.valid:
+            arrays = {"nl_counts": self.counts, "nl_nbrs": self.nbrs, "nl_x_ref": self.x_ref}
+        scalars = {"nl_valid": self.valid, "nl_radius": self.radius, "nl_capacity": self.capacity}
+        scalars["nl_builds"] = self.builds
+        return {k: a.numpy().copy() for k, a in arrays.items()}, scalars
+
+    def restore(self, arrays: dict, scalars: dict) -> None:
+        """Load a :meth:`snapshot`."""
+        self.valid = bool(scalars["nl_valid"])
+        if self.valid:
+            self.capacity = int(scalars["nl_capacity"])
+            self.nbrs = wp.array(arrays["nl_nbrs"], dtype=int, device=self.device)
+            self.counts = wp.array(arrays["nl_counts"], dtype=int, device=self.device)
+            self.x_ref = wp.array(arrays["nl_x_ref"], dtype=wp.vec3, device=self.device)
+            self.radius = float(scalars["nl_radius"])
+        self.builds = int(scalars["nl_builds"])
 
     def build(self, x: wp.array, radius: float) -> None:
         """All pairs closer than ``radius`` at positions ``x``."""

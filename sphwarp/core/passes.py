@@ -1,17 +1,30 @@
-"""Right-hand side of the fluid equations, assembled from :mod:`sphwarp.core.equations`.
+"""The passes over the particles that make up one right-hand side (docs/paper.md).
 
-One kernel factory builds a fused per-particle gather loop over the Verlet neighbour list
-(:class:`sphwarp.core.neighbors.NeighborList`) (momentum (2.1) with (2.4),
-continuity (3.2), XSPH (4.14)) specialised at compile time by ``wp.static`` on the features a
-scene enables, so a disabled term costs nothing.  Positions are ``vec3`` in every dimension
-(unused components stay 0), which keeps a single source for 1D, 2D and 3D; the dimension only
-enters the kernel normalisation.
+An evaluation (:mod:`sphwarp.core.evaluation`) runs, at a state (x, v, rho[, S]):
+
+1. the EOS pass (:func:`eos_kernel`): P and c_s by (2.2) or (4.1) once per particle, packed with
+   the mass as aux = (m, rho, P/rho^2, c_s), so that the pair loop loads a neighbour's data at once;
+2. for elastic solids, the stress pass (:func:`solid_stress_kernel`): the velocity gradient, dS/dt
+   by the Jaumann rate (4.8)-(4.10), sigma (4.6) and the artificial stress R (4.12)-(4.13);
+3. the pair pass (:func:`fluid_rhs_kernel`): momentum (2.1) (solids: (4.11)) with the viscosity
+   (2.4) and the artificial pressure (2.6)-(2.9), continuity (3.2) and XSPH (4.14).
+
+Each kernel is built by a factory specialised by ``wp.static`` on the :class:`Features` a scene
+uses (a disabled term is not compiled) and cached per feature set; the function that launches it
+(``launch_*``) stands beside it and owns its argument list.  Every pair loop is the one
+:func:`sphwarp.core.neighbors.pair_loop`.  Positions are ``vec3`` in every dimension (unused
+components stay 0), so one source serves 1D, 2D and 3D; the dimension enters only the kernel
+normalisation and, for solids, the principal-frame rule of the artificial stress.
 """
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
+import numpy as np
 import warp as wp
 
 from sphwarp.core.eos import eos_funcs
@@ -30,7 +43,7 @@ from sphwarp.core.equations import (
     xsph_term,
 )
 from sphwarp.core.kernels import cubic_dwdr, cubic_w_dwdr
-from sphwarp.core.neighbors import flag_if_moved, list_index
+from sphwarp.core.neighbors import Neighbours, flag_if_moved, pair_loop
 from sphwarp.core.particles import WALL
 
 wp.set_module_options({"enable_backward": False})
@@ -53,8 +66,135 @@ class Features:
     half: bool = False  # each pair once, from a half Verlet list (CPU): see fluid_rhs_kernel
 
 
+# -- the pass inputs, grouped -------------------------------------------------------------------
+
+
+@wp.struct
+class Material:
+    """The equation of state's constants: (2.2) uses all three, (4.1) rho0 and c0."""
+
+    rho0: float
+    c0: float
+    gamma: float
+
+
+@wp.struct
+class PairParams:
+    """The coefficients of the pair terms at one evaluation."""
+
+    h: float
+    norm: float  # the kernel's sigma_D / h^D
+    inv_w_dp: float  # 1 / W(dp) of f_ab (2.6)
+    eps: float  # artificial pressure (2.8)
+    n: float  # exponent of f_ab^n (2.6)
+    pos_rule: int  # the 0.01 positive-pressure rule (2.9)
+    alpha: float  # viscosity (2.4)
+    beta: float
+    xsph_eps: float  # XSPH factor (4.14)
+    g: wp.vec3  # body force (fluid only)
+
+
+@wp.struct
+class HalfRows:
+    """Half lists: one CPU thread's row of the shares it gives to neighbours b (see fluid_rhs_kernel)."""
+
+    slot: int
+    f: wp.array2d(dtype=wp.vec3)
+    d: wp.array2d(dtype=float)
+    x: wp.array2d(dtype=wp.vec3)
+
+
+@wp.struct
+class FluidInputs:
+    """What the pair pass reads of the neighbours, and where a half list puts their shares."""
+
+    v: wp.array(dtype=wp.vec3)
+    aux: wp.array(dtype=wp.vec4)  # (m, rho, P/rho^2, c_s) from the EOS pass
+    sig: wp.array(dtype=wp.mat33)  # solids: sigma / rho^2 (4.11)
+    rart: wp.array(dtype=wp.mat33)  # solids: the artificial stress R (4.12)
+    prm: PairParams
+    rows: HalfRows
+
+
+@wp.struct
+class Derivatives:
+    """The pair pass's outputs: dv/dt, d rho/dt and the XSPH velocity correction."""
+
+    dvdt: wp.array(dtype=wp.vec3)
+    drhodt: wp.array(dtype=float)
+    dxsph: wp.array(dtype=wp.vec3)
+
+
+@wp.struct
+class FluidParticle:
+    """Particle a as the pair terms see it."""
+
+    v: wp.vec3
+    m: float
+    rho: float
+    pr2: float  # P / rho^2
+    c: float
+    sig: wp.mat33
+    r: wp.mat33
+
+
+@wp.struct
+class FluidSums:
+    """Particle a's running sums: dv/dt, d rho/dt and the XSPH sum (4.14) without its factor."""
+
+    acc: wp.vec3
+    drho: float
+    xs: wp.vec3
+
+
+def material(rho0: float, c0: float, gamma: float) -> Material:
+    m = Material()
+    m.rho0, m.c0, m.gamma = float(rho0), float(c0), float(gamma)
+    return m
+
+
+# -- running a pass over the particles -----------------------------------------------------------
+
+
+class Split:
+    """Launches over the particles, split over CPU threads when there are several.
+
+    Warp runs a CPU launch on one thread and releases the GIL, so a large set is cut into
+    ``threads`` launches over disjoint particle ranges run concurrently; launch ``k`` (its
+    ``slot``) covers particles ``bounds[k]:bounds[k + 1]``.  On a GPU there is one launch.
+    """
+
+    def __init__(self, n: int, device, threads: int | None = None, block_dim: int = 256):
+        self.device = device
+        self.block_dim = block_dim  # CUDA threads per block of the pair loops
+        if threads is None:  # all cores (up to 8) for sets large enough to pay
+            threads = min(os.cpu_count() or 1, 8) if n >= 8192 else 1
+        self.threads = threads if device.is_cpu else 1
+        self.bounds = [int(k) for k in np.linspace(0, n, self.threads + 1)]
+        self._pool = (
+            ThreadPoolExecutor(self.threads, thread_name_prefix="sphwarp") if self.threads > 1 else None
+        )
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False)
+
+    def run(self, launch: Callable[[int, int, int], None]) -> None:
+        """``launch(lo, hi, slot)`` for every range, concurrently where there are several threads."""
+        b = self.bounds
+        if self._pool is None:
+            launch(0, b[-1], 0)
+            return
+        jobs = [
+            self._pool.submit(launch, lo, hi, k) for k, (lo, hi) in enumerate(zip(b[:-1], b[1:], strict=True))
+        ]
+        for job in jobs:
+            job.result()
+
+
+# -- 1. the EOS pass -------------------------------------------------------------------------------
+
 _EOS_CACHE: dict = {}
-_RHS_CACHE: dict = {}
 
 
 def eos_kernel(kind: str, boundary: bool = False):
@@ -81,9 +221,7 @@ def eos_kernel(kind: str, boundary: bool = False):
         rho: wp.array(dtype=float),
         m: wp.array(dtype=float),
         kind: wp.array(dtype=int),
-        rho0: float,
-        c0: float,
-        gamma: float,
+        mat: Material,
         x: wp.array(dtype=wp.vec3),
         x_ref: wp.array(dtype=wp.vec3),
         limit2: float,
@@ -96,10 +234,10 @@ def eos_kernel(kind: str, boundary: bool = False):
             flag_if_moved(x[i], x_ref[i], limit2, moved)
         r = rho[i]
         if wp.static(boundary):
-            if kind[i] != 0 and r < rho0:
-                r = rho0
+            if kind[i] != 0 and r < mat.rho0:
+                r = mat.rho0
                 rho[i] = r
-        pi, ci = state(r, rho0, c0, gamma)
+        pi, ci = state(r, mat.rho0, mat.c0, mat.gamma)
         p[i] = pi
         aux[i] = wp.vec4(m[i], r, pi / (r * r), ci)
 
@@ -107,300 +245,40 @@ def eos_kernel(kind: str, boundary: bool = False):
     return eos_pass
 
 
-def fluid_rhs_kernel(f: Features):
-    """The fused fluid right-hand side for a feature set (cached per set).
+def launch_eos(split: Split, kernel, state, mat: Material, rho, x, x_ref, limit2: float, moved) -> None:
+    """The EOS pass at densities ``rho`` into ``state.p`` and ``state.aux``; with ``limit2 >= 0``
+    also the list check of ``x`` against ``x_ref`` (sets ``moved[0]``)."""
+    args = [rho, state.m, state.kind, mat, x, x_ref, limit2, moved, state.p, state.aux]
 
-    Outputs dv/dt (2.1)+(2.4)+g and d rho/dt (3.2); with XSPH on, also the XSPH velocity
-    correction ``xsph_eps`` times the sum of (4.14), so dr/dt = v_a + dxsph_a.  Neighbours come
-    from the Verlet list (``f.verlet``) or straight from hash-grid queries (less memory).
+    def launch(lo: int, hi: int, slot: int) -> None:
+        wp.launch(kernel, hi - lo, inputs=[lo, *args], device=split.device)
 
-    Boundaries (``f.boundary``, SPEC section 9): walls and rigid bodies are dynamic boundary
-    particles (Crespo, Gomez-Gesteira & Dalrymple 2007, "Boundary conditions generated by dynamic
-    particles in SPH methods", CMC 5(3)): they take part in continuity (3.2) and momentum (2.1)
-    exactly like fluid, so their density, and through the EOS their pressure, rises as fluid
-    approaches and pushes it back.  Pairs within one boundary body (wall-wall, or one box's own
-    particles) are skipped; pairs of a box and a wall interact, which is the box's contact with
-    the tank.  A wall particle gets dv/dt = 0 and no XSPH (it never moves); a rigid particle gets
-    the pair acceleration alone, which :mod:`sphwarp.core.rigid` sums into its body's force and torque.
-    Only fluid feels the body force g.
-
-    Half lists (``f.half``, the CPU's choice): the list holds each pair once (b > a), and the pair's
-    share for b follows from a's by the symmetry of every term (Newton's third law for (2.1),
-    m_a/m_b times a's share for (3.2) and (4.14), with the sign of v_ab or grad W): half the pair
-    evaluations.  Shares are summed into ``parts`` rows, one per CPU thread (threads never write
-    the same row), and :func:`finish_kernel` adds the rows up into dv/dt, d rho/dt and XSPH.
-    """
-    if f in _RHS_CACHE:
-        return _RHS_CACHE[f]
-    finish = finish_particle(f)
-    f_n = tensile_factor_int(f.n_int) if f.n_int > 0 else tensile_factor
-
-    @wp.func
-    def separation(
-        xa: wp.vec3, b: int, x: wp.array(dtype=wp.vec3), k_a: int, kind: wp.array(dtype=int), support2: float
-    ):
-        """r_ab and r^2 to neighbour b; r^2 = (2h)^2, out of reach, for two particles of one
-        boundary body (no self-interaction of a wall or a box)."""
-        r_ab = xa - x[b]
-        r2 = wp.dot(r_ab, r_ab)
-        if wp.static(f.boundary):
-            if k_a != 0 and kind[b] == k_a:
-                r2 = support2
-        return r_ab, r2
-
-    @wp.func
-    def pair(
-        r_ab: wp.vec3,
-        r2: float,
-        va: wp.vec3,
-        rho_a: float,
-        pr2_a: float,
-        c_a: float,
-        vb: wp.vec3,
-        aux_b: wp.vec4,
-        h: float,
-        norm: float,
-        inv_w_dp: float,
-        eps: float,
-        n: float,
-        pos_rule: int,
-        alpha: float,
-        beta: float,
-        b: int,
-        sig: wp.array(dtype=wp.mat33),
-        rart: wp.array(dtype=wp.mat33),
-        sig_a: wp.mat33,
-        r_a: wp.mat33,
-    ):
-        """Neighbour b's share of dv_a/dt, d rho_a/dt and the XSPH sum (0 < r < 2h).
-
-        Solids (``f.solid``): momentum (4.11) with ``sig`` = sigma/rho^2 and ``rart`` = R per
-        particle (from :func:`solid_stress_kernel`) in place of P/rho^2 and R_ab of (2.1).
-        """
-        r = wp.sqrt(r2)
-        m_b = aux_b[0]  # aux = (m, rho, P/rho^2, c_s)
-        v_ab = va - vb
-        w = float(0.0)
-        if wp.static(f.artificial_pressure or f.xsph):
-            w, dwdr = cubic_w_dwdr(r, h, norm)
-        else:
-            dwdr = cubic_dwdr(r, h, norm)
-        grad_w = (dwdr / r) * r_ab
-        pr2_b = aux_b[2]
-        coef = float(0.0)
-        tens = wp.vec3(0.0)
-        if wp.static(f.solid):
-            sig_ab = sig_a + sig[b]  # sigma_a/rho_a^2 + sigma_b/rho_b^2 (4.11)
-            if wp.static(f.artificial_pressure):
-                sig_ab += f_n(w, inv_w_dp, n) * (r_a + rart[b])  # f_ab^n (R_a + R_b) (4.12)
-            tens = sig_ab * grad_w
-        else:
-            coef = pressure_term(pr2_a, pr2_b)
-            if wp.static(f.artificial_pressure):
-                coef += artificial_pressure_pair(pr2_a, pr2_b, eps, pos_rule) * f_n(w, inv_w_dp, n)
-        if wp.static(f.viscosity):
-            vr = wp.dot(v_ab, r_ab)
-            if wp.static(f.visc_all_pairs):
-                coef += artificial_viscosity(vr, r2, h, c_a, aux_b[3], rho_a, aux_b[1], alpha, beta)
-            else:
-                if vr < 0.0:
-                    coef += artificial_viscosity(vr, r2, h, c_a, aux_b[3], rho_a, aux_b[1], alpha, beta)
-        xs = wp.vec3(0.0)
-        if wp.static(f.xsph):
-            xs = xsph_term(m_b, rho_a, aux_b[1], v_ab, w)
-        acc = -(m_b * coef) * grad_w
-        if wp.static(f.solid):
-            acc += m_b * tens  # (4.11): sum_b m_b (sigma/rho^2 terms - Pi_ab I) . grad_a W_ab
-        return acc, continuity_term(m_b, v_ab, grad_w), xs
-
-    @wp.kernel(module="unique", enable_backward=False)
-    def fluid_rhs(
-        grid: wp.uint64,
-        counts: wp.array(dtype=int),
-        nbrs: wp.array(dtype=int),
-        capacity: int,
-        col_major: int,
-        offset: int,
-        x: wp.array(dtype=wp.vec3),
-        v: wp.array(dtype=wp.vec3),
-        aux: wp.array(dtype=wp.vec4),
-        kind: wp.array(dtype=int),
-        h: float,
-        norm: float,
-        inv_w_dp: float,
-        eps: float,
-        n: float,
-        pos_rule: int,
-        alpha: float,
-        beta: float,
-        xsph_eps: float,
-        g: wp.vec3,
-        sig: wp.array(dtype=wp.mat33),
-        rart: wp.array(dtype=wp.mat33),
-        slot: int,
-        f_parts: wp.array2d(dtype=wp.vec3),
-        d_parts: wp.array2d(dtype=float),
-        x_parts: wp.array2d(dtype=wp.vec3),
-        dvdt: wp.array(dtype=wp.vec3),
-        drhodt: wp.array(dtype=float),
-        dxsph: wp.array(dtype=wp.vec3),
-    ):
-        a = offset + wp.tid()  # offset: this launch's share of the particles (CPU threads)
-        xa = x[a]
-        va = v[a]
-        aux_a = aux[a]
-        rho_a = aux_a[1]
-        pr2_a = aux_a[2]
-        c_a = aux_a[3]
-        sig_a = wp.mat33(0.0)
-        r_a = wp.mat33(0.0)
-        if wp.static(f.solid):
-            sig_a = sig[a]
-            r_a = rart[a]
-        k_a = int(0)
-        if wp.static(f.boundary):
-            k_a = kind[a]
-        support2 = 4.0 * h * h
-        acc = wp.vec3(0.0)
-        drho = float(0.0)
-        xs = wp.vec3(0.0)
-        if wp.static(f.verlet):
-            n_all = x.shape[0]
-            for j in range(counts[a]):
-                b = nbrs[list_index(a, j, n_all, capacity, col_major)]
-                r_ab, r2 = separation(xa, b, x, k_a, kind, support2)
-                if r2 < support2 and r2 > 0.0:
-                    aux_b = aux[b]
-                    da, dr, dx = pair(r_ab, r2, va, rho_a, pr2_a, c_a, v[b], aux_b,
-                                      h, norm, inv_w_dp, eps, n, pos_rule, alpha, beta,
-                                      b, sig, rart, sig_a, r_a)  # fmt: skip
-                    acc += da
-                    drho += dr
-                    xs += dx
-                    if wp.static(f.half):  # b's share: -m_a/m_b da, m_a/m_b dr, -m_a/m_b dx
-                        k = aux_a[0] / aux_b[0]
-                        f_parts[slot, b] = f_parts[slot, b] - k * da
-                        d_parts[slot, b] = d_parts[slot, b] + k * dr
-                        if wp.static(f.xsph):
-                            x_parts[slot, b] = x_parts[slot, b] - k * dx
-        else:
-            for b in wp.hash_grid_query(grid, xa, 2.0 * h):
-                r_ab, r2 = separation(xa, b, x, k_a, kind, support2)
-                if b != a and r2 < support2 and r2 > 0.0:
-                    da, dr, dx = pair(r_ab, r2, va, rho_a, pr2_a, c_a, v[b], aux[b],
-                                      h, norm, inv_w_dp, eps, n, pos_rule, alpha, beta,
-                                      b, sig, rart, sig_a, r_a)  # fmt: skip
-                    acc += da
-                    drho += dr
-                    xs += dx
-        if wp.static(f.half):
-            f_parts[slot, a] = f_parts[slot, a] + acc
-            d_parts[slot, a] = d_parts[slot, a] + drho
-            if wp.static(f.xsph):
-                x_parts[slot, a] = x_parts[slot, a] + xs
-        else:
-            finish(a, acc, drho, xs, k_a, g, xsph_eps, dvdt, drhodt, dxsph)
-
-    _RHS_CACHE[f] = fluid_rhs
-    return fluid_rhs
+    split.run(launch)  # compute-bound (a power per particle): worth both CPU threads
 
 
-def finish_particle(f: Features):
-    """The per-particle end of the fluid right-hand side: the body force g on fluid only, no
-    acceleration for a wall particle, no XSPH for boundary particles; then the outputs."""
-
-    @wp.func
-    def finish(
-        a: int,
-        acc: wp.vec3,
-        drho: float,
-        xs: wp.vec3,
-        k_a: int,
-        g: wp.vec3,
-        xsph_eps: float,
-        dvdt: wp.array(dtype=wp.vec3),
-        drhodt: wp.array(dtype=float),
-        dxsph: wp.array(dtype=wp.vec3),
-    ):
-        if wp.static(f.body_force):
-            if k_a == 0:
-                acc += g
-        if wp.static(f.boundary):
-            if k_a == WALL:
-                acc = wp.vec3(0.0)
-            if k_a >= WALL:
-                xs = wp.vec3(0.0)
-        dvdt[a] = acc
-        drhodt[a] = drho
-        if wp.static(f.xsph):
-            dxsph[a] = xsph_eps * xs
-
-    return finish
+# -- 2. the elastic solid's stress pass --------------------------------------------------------------
 
 
-_FINISH_CACHE: dict = {}
-
-
-def finish_kernel(f: Features):
-    """Half lists: sum the per-thread rows of shares into dv/dt, d rho/dt and XSPH (then finish)."""
-    if f in _FINISH_CACHE:
-        return _FINISH_CACHE[f]
-    finish = finish_particle(f)
-
-    @wp.kernel(module="unique", enable_backward=False)
-    def finish_parts(
-        f_parts: wp.array2d(dtype=wp.vec3),
-        d_parts: wp.array2d(dtype=float),
-        x_parts: wp.array2d(dtype=wp.vec3),
-        kind: wp.array(dtype=int),
-        g: wp.vec3,
-        xsph_eps: float,
-        dvdt: wp.array(dtype=wp.vec3),
-        drhodt: wp.array(dtype=float),
-        dxsph: wp.array(dtype=wp.vec3),
-    ):
-        a = wp.tid()
-        acc = wp.vec3(0.0)
-        drho = float(0.0)
-        xs = wp.vec3(0.0)
-        for t in range(f_parts.shape[0]):
-            acc += f_parts[t, a]
-            drho += d_parts[t, a]
-            if wp.static(f.xsph):
-                xs += x_parts[t, a]
-        k_a = int(0)
-        if wp.static(f.boundary):
-            k_a = kind[a]
-        finish(a, acc, drho, xs, k_a, g, xsph_eps, dvdt, drhodt, dxsph)
-
-    _FINISH_CACHE[f] = finish_parts
-    return finish_parts
-
-
-_SOLID_CACHE: dict = {}
+@wp.struct
+class SolidInputs:
+    v: wp.array(dtype=wp.vec3)
+    aux: wp.array(dtype=wp.vec4)
+    h: float
+    norm: float
 
 
 @wp.func
 def velocity_gradient_share(
-    xa: wp.vec3,
-    va: wp.vec3,
-    b: int,
-    x: wp.array(dtype=wp.vec3),
-    v: wp.array(dtype=wp.vec3),
-    aux: wp.array(dtype=wp.vec4),
-    h: float,
-    norm: float,
-    support2: float,
+    va: wp.vec3, grad_v: wp.mat33, b: int, r_ab: wp.vec3, r2: float, inp: SolidInputs
 ):
-    """Neighbour b's term of the velocity gradient (:func:`velocity_gradient_term`); 0 unless 0 < r < 2h."""
-    r_ab = xa - x[b]
-    r2 = wp.dot(r_ab, r_ab)
-    if r2 < support2 and r2 > 0.0:
-        r = wp.sqrt(r2)
-        aux_b = aux[b]
-        grad_w = (cubic_dwdr(r, h, norm) / r) * r_ab
-        return velocity_gradient_term(aux_b[0], aux_b[1], va - v[b], grad_w)
-    return wp.mat33(0.0)
+    """Neighbour b's term of the SPH velocity gradient (:func:`velocity_gradient_term`) added."""
+    r = wp.sqrt(r2)
+    aux_b = inp.aux[b]
+    grad_w = (cubic_dwdr(r, inp.h, inp.norm) / r) * r_ab
+    return grad_v + velocity_gradient_term(aux_b[0], aux_b[1], va - inp.v[b], grad_w)
+
+
+_SOLID_CACHE: dict = {}
 
 
 def solid_stress_kernel(f: Features):
@@ -408,30 +286,25 @@ def solid_stress_kernel(f: Features):
 
     Per particle a: the SPH velocity gradient, then dS/dt by the Jaumann rate (4.8)-(4.10), the
     stress sigma = -P I + S (4.6) with P from the EOS pass (the linear EOS (4.7) for the paper's
-    rings), and the artificial stress R_a (4.12)-(4.13)
-    in sigma's principal frame (2D: the paper's rotation by theta; 3D: eigenframe).
-    Outputs ``dsdt``, ``sig`` = sigma_a / rho_a^2 and ``rart`` = R_a for the momentum pass (4.11).
+    rings), and the artificial stress R_a (4.12)-(4.13) in sigma's principal frame (2D: the
+    paper's rotation by theta; 3D: eigenframe).  Outputs ``dsdt``, ``sig`` = sigma_a / rho_a^2 and
+    ``rart`` = R_a for the momentum pass (4.11).
     """
-    key = (f.verlet, f.dim, f.artificial_pressure)
+    key = (f.verlet, f.boundary, f.dim, f.artificial_pressure)
     if key in _SOLID_CACHE:
         return _SOLID_CACHE[key]
     art_stress = artificial_stress_2d if f.dim == 2 else artificial_stress_3d
+    gradient = pair_loop(f.verlet, f.boundary, velocity_gradient_share)
 
     @wp.kernel(module="unique", enable_backward=False)
     def solid_stress(
-        grid: wp.uint64,
-        counts: wp.array(dtype=int),
-        nbrs: wp.array(dtype=int),
-        capacity: int,
-        col_major: int,
+        nb: Neighbours,
         offset: int,
         x: wp.array(dtype=wp.vec3),
-        v: wp.array(dtype=wp.vec3),
-        aux: wp.array(dtype=wp.vec4),
+        kind: wp.array(dtype=int),
+        inp: SolidInputs,
         p: wp.array(dtype=float),
         s: wp.array(dtype=wp.mat33),
-        h: float,
-        norm: float,
         mu: float,
         eps: float,
         dsdt: wp.array(dtype=wp.mat33),
@@ -439,21 +312,8 @@ def solid_stress_kernel(f: Features):
         rart: wp.array(dtype=wp.mat33),
     ):
         a = offset + wp.tid()
-        xa = x[a]
-        va = v[a]
-        support2 = 4.0 * h * h
-        grad_v = wp.mat33(0.0)
-        if wp.static(f.verlet):
-            n_all = x.shape[0]
-            for j in range(counts[a]):
-                b = nbrs[list_index(a, j, n_all, capacity, col_major)]
-                grad_v += velocity_gradient_share(xa, va, b, x, v, aux, h, norm, support2)
-        else:
-            for b in wp.hash_grid_query(grid, xa, 2.0 * h):
-                if b != a:
-                    grad_v += velocity_gradient_share(xa, va, b, x, v, aux, h, norm, support2)
-        aux_a = aux[a]
-        rho_a = aux_a[1]
+        grad_v = gradient(nb, a, x[a], x, kind, inp.h, inp.v[a], wp.mat33(0.0), inp)
+        rho_a = inp.aux[a][1]
         s_a = s[a]
         dsdt[a] = jaumann_stress_rate(s_a, grad_v, mu)
         sigma = stress_tensor(p[a], s_a)
@@ -464,6 +324,290 @@ def solid_stress_kernel(f: Features):
     _SOLID_CACHE[key] = solid_stress
     return solid_stress
 
+
+def launch_solid(
+    split: Split, kernel, nb: Neighbours, state, x, v, S, dS, prm: PairParams, mu: float
+) -> None:
+    """The stress pass at (x, v, S): dS/dt into ``dS``, sigma/rho^2 and R into ``state.sig``, ``rart``."""
+    inp = SolidInputs()
+    inp.v, inp.aux, inp.h, inp.norm = v, state.aux, prm.h, prm.norm
+    args = [x, state.kind, inp, state.p, S, float(mu), prm.eps, dS, state.sig, state.rart]
+
+    def launch(lo: int, hi: int, slot: int) -> None:
+        wp.launch(kernel, hi - lo, inputs=[nb, lo, *args], device=split.device, block_dim=split.block_dim)
+
+    split.run(launch)
+
+
+# -- 3. the pair pass: momentum, continuity, XSPH ----------------------------------------------------
+
+_RHS_CACHE: dict = {}
+_FINISH_CACHE: dict = {}
+
+
+def fluid_rhs_kernel(f: Features):
+    """The fused pair pass for a feature set (cached per set).
+
+    Outputs dv/dt (2.1)+(2.4)+g and d rho/dt (3.2); with XSPH on, also the XSPH velocity
+    correction ``xsph_eps`` times the sum of (4.14), so dr/dt = v_a + dxsph_a.  Neighbours come
+    from the Verlet list (``f.verlet``) or straight from hash-grid queries (less memory).
+
+    Boundaries (``f.boundary``, paper section 5): walls and rigid bodies are dynamic boundary
+    particles (Crespo, Gomez-Gesteira & Dalrymple 2007, "Boundary conditions generated by dynamic
+    particles in SPH methods", CMC 5(3)): they take part in continuity (3.2) and momentum (2.1)
+    exactly like fluid, so their density, and through the EOS their pressure, rises as fluid
+    approaches and pushes it back.  Pairs within one boundary body (wall-wall, or one box's own
+    particles) are skipped; pairs of a box and a wall interact, which is the box's contact with
+    the tank.  A wall particle gets dv/dt = 0 and no XSPH (it never moves); a rigid particle gets
+    the pair acceleration alone, which :mod:`sphwarp.core.rigid` sums into its body's force and
+    torque.  Only fluid feels the body force g.
+
+    Half lists (``f.half``, the CPU's choice): the list holds each pair once (b > a), and the pair's
+    share for b follows from a's by the symmetry of every term (Newton's third law for (2.1),
+    m_a/m_b times a's share for (3.2) and (4.14), with the sign of v_ab or grad W): half the pair
+    evaluations.  Shares are summed into ``HalfRows``, one row per CPU thread (threads never write
+    the same row), and :func:`finish_kernel` adds the rows up into dv/dt, d rho/dt and XSPH.
+    """
+    if f in _RHS_CACHE:
+        return _RHS_CACHE[f]
+    finish = finish_particle(f)
+    f_n = tensile_factor_int(f.n_int) if f.n_int > 0 else tensile_factor
+
+    @wp.func
+    def pair(
+        pa: FluidParticle, aux_b: wp.vec4, vb: wp.vec3, b: int, r_ab: wp.vec3, r2: float, inp: FluidInputs
+    ):
+        """Neighbour b's share of dv_a/dt, d rho_a/dt and the XSPH sum (0 < r < 2h).
+
+        Solids (``f.solid``): momentum (4.11) with ``sig`` = sigma/rho^2 and ``rart`` = R per
+        particle (from :func:`solid_stress_kernel`) in place of P/rho^2 and R_ab of (2.1).
+        """
+        prm = inp.prm
+        r = wp.sqrt(r2)
+        m_b = aux_b[0]  # aux = (m, rho, P/rho^2, c_s)
+        v_ab = pa.v - vb
+        w = float(0.0)
+        if wp.static(f.artificial_pressure or f.xsph):
+            w, dwdr = cubic_w_dwdr(r, prm.h, prm.norm)
+        else:
+            dwdr = cubic_dwdr(r, prm.h, prm.norm)
+        grad_w = (dwdr / r) * r_ab
+        pr2_b = aux_b[2]
+        coef = float(0.0)
+        tens = wp.vec3(0.0)
+        if wp.static(f.solid):
+            sig_ab = pa.sig + inp.sig[b]  # sigma_a/rho_a^2 + sigma_b/rho_b^2 (4.11)
+            if wp.static(f.artificial_pressure):
+                sig_ab += f_n(w, prm.inv_w_dp, prm.n) * (pa.r + inp.rart[b])  # f_ab^n (R_a + R_b) (4.12)
+            tens = sig_ab * grad_w
+        else:
+            coef = pressure_term(pa.pr2, pr2_b)
+            if wp.static(f.artificial_pressure):
+                coef += artificial_pressure_pair(pa.pr2, pr2_b, prm.eps, prm.pos_rule) * f_n(
+                    w, prm.inv_w_dp, prm.n
+                )
+        if wp.static(f.viscosity):
+            vr = wp.dot(v_ab, r_ab)
+            c_b, rho_b = aux_b[3], aux_b[1]
+            if wp.static(f.visc_all_pairs):
+                coef += artificial_viscosity(vr, r2, prm.h, pa.c, c_b, pa.rho, rho_b, prm.alpha, prm.beta)
+            else:
+                if vr < 0.0:  # approaching pairs only (2.4)
+                    coef += artificial_viscosity(vr, r2, prm.h, pa.c, c_b, pa.rho, rho_b, prm.alpha, prm.beta)
+        xs = wp.vec3(0.0)
+        if wp.static(f.xsph):
+            xs = xsph_term(m_b, pa.rho, aux_b[1], v_ab, w)
+        acc = -(m_b * coef) * grad_w
+        if wp.static(f.solid):
+            acc += m_b * tens  # (4.11): sum_b m_b (sigma/rho^2 terms - Pi_ab I) . grad_a W_ab
+        return acc, continuity_term(m_b, v_ab, grad_w), xs
+
+    @wp.func
+    def visit(pa: FluidParticle, s: FluidSums, b: int, r_ab: wp.vec3, r2: float, inp: FluidInputs):
+        aux_b = inp.aux[b]
+        da, dr, dx = pair(pa, aux_b, inp.v[b], b, r_ab, r2, inp)
+        out = s
+        out.acc = s.acc + da
+        out.drho = s.drho + dr
+        out.xs = s.xs + dx
+        if wp.static(f.half):  # b's share: -m_a/m_b da, m_a/m_b dr, -m_a/m_b dx
+            rows = inp.rows
+            k = pa.m / aux_b[0]
+            rows.f[rows.slot, b] = rows.f[rows.slot, b] - k * da
+            rows.d[rows.slot, b] = rows.d[rows.slot, b] + k * dr
+            if wp.static(f.xsph):
+                rows.x[rows.slot, b] = rows.x[rows.slot, b] - k * dx
+        return out
+
+    neighbour_sum = pair_loop(f.verlet, f.boundary, visit)
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def fluid_rhs(
+        nb: Neighbours,
+        offset: int,
+        x: wp.array(dtype=wp.vec3),
+        kind: wp.array(dtype=int),
+        inp: FluidInputs,
+        out: Derivatives,
+    ):
+        a = offset + wp.tid()  # offset: this launch's share of the particles (CPU threads)
+        aux_a = inp.aux[a]
+        pa = FluidParticle()
+        pa.v = inp.v[a]
+        pa.m = aux_a[0]
+        pa.rho = aux_a[1]
+        pa.pr2 = aux_a[2]
+        pa.c = aux_a[3]
+        pa.sig = wp.mat33(0.0)
+        pa.r = wp.mat33(0.0)
+        if wp.static(f.solid):
+            pa.sig = inp.sig[a]
+            pa.r = inp.rart[a]
+        s = FluidSums()
+        s.acc = wp.vec3(0.0)
+        s.drho = float(0.0)
+        s.xs = wp.vec3(0.0)
+        s = neighbour_sum(nb, a, x[a], x, kind, inp.prm.h, pa, s, inp)
+        if wp.static(f.half):
+            rows = inp.rows
+            rows.f[rows.slot, a] = rows.f[rows.slot, a] + s.acc
+            rows.d[rows.slot, a] = rows.d[rows.slot, a] + s.drho
+            if wp.static(f.xsph):
+                rows.x[rows.slot, a] = rows.x[rows.slot, a] + s.xs
+        else:
+            k_a = int(0)
+            if wp.static(f.boundary):
+                k_a = kind[a]
+            finish(a, s.acc, s.drho, s.xs, k_a, inp.prm, out)
+
+    _RHS_CACHE[f] = fluid_rhs
+    return fluid_rhs
+
+
+def finish_particle(f: Features):
+    """The per-particle end of the pair pass: the body force g on fluid only, no acceleration for a
+    wall particle, no XSPH for boundary particles, the XSPH factor; then the outputs."""
+
+    @wp.func
+    def finish(a: int, acc: wp.vec3, drho: float, xs: wp.vec3, k_a: int, prm: PairParams, out: Derivatives):
+        if wp.static(f.body_force):
+            if k_a == 0:
+                acc += prm.g
+        if wp.static(f.boundary):
+            if k_a == WALL:
+                acc = wp.vec3(0.0)
+            if k_a >= WALL:
+                xs = wp.vec3(0.0)
+        out.dvdt[a] = acc
+        out.drhodt[a] = drho
+        if wp.static(f.xsph):
+            out.dxsph[a] = prm.xsph_eps * xs
+
+    return finish
+
+
+def finish_kernel(f: Features):
+    """Half lists: sum the per-thread rows of shares into dv/dt, d rho/dt and XSPH (then finish)."""
+    if f in _FINISH_CACHE:
+        return _FINISH_CACHE[f]
+    finish = finish_particle(f)
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def finish_parts(rows: HalfRows, kind: wp.array(dtype=int), prm: PairParams, out: Derivatives):
+        a = wp.tid()
+        acc = wp.vec3(0.0)
+        drho = float(0.0)
+        xs = wp.vec3(0.0)
+        for t in range(rows.f.shape[0]):
+            acc += rows.f[t, a]
+            drho += rows.d[t, a]
+            if wp.static(f.xsph):
+                xs += rows.x[t, a]
+        k_a = int(0)
+        if wp.static(f.boundary):
+            k_a = kind[a]
+        finish(a, acc, drho, xs, k_a, prm, out)
+
+    _FINISH_CACHE[f] = finish_parts
+    return finish_parts
+
+
+class HalfListRows:
+    """The per-thread rows of shares of a half-list pair pass (one row per CPU launch)."""
+
+    def __init__(self, threads: int, n: int, xsph: bool, device):
+        self.f = wp.zeros((threads, n), dtype=wp.vec3, device=device)
+        self.d = wp.zeros((threads, n), dtype=float, device=device)
+        self.x = wp.zeros((threads, n if xsph else 1), dtype=wp.vec3, device=device)
+        self._rows = []
+        for slot in range(threads):
+            r = HalfRows()
+            r.slot, r.f, r.d, r.x = slot, self.f, self.d, self.x
+            self._rows.append(r)
+
+    def zero(self) -> None:
+        self.f.zero_()
+        self.d.zero_()
+        self.x.zero_()
+
+    def row(self, slot: int) -> HalfRows:
+        return self._rows[slot]
+
+    @property
+    def nbytes(self) -> int:
+        return self.f.capacity + self.d.capacity + self.x.capacity
+
+
+def no_rows(device) -> HalfListRows:
+    """Placeholder rows for full lists (never written)."""
+    return HalfListRows(1, 1, False, device)
+
+
+def launch_pairs(
+    split: Split,
+    f: Features,
+    nb: Neighbours,
+    state,
+    x,
+    v,
+    prm: PairParams,
+    rows: HalfListRows,
+    out: Derivatives,
+) -> None:
+    """The pair pass at (x, v) with the EOS pass's ``state.aux`` (and, for solids, the stress
+    pass's ``state.sig``, ``state.rart``) into ``out``.
+
+    With full lists (GPU) every particle's sum is computed by one thread in the same order; with
+    the CPU's half lists each thread sums its pairs' shares into its own row, and one more pass
+    adds the rows up (the result depends on the thread count at round-off level only).
+    """
+    kernel = fluid_rhs_kernel(f)
+    if f.half:
+        rows.zero()
+
+    def launch(lo: int, hi: int, slot: int) -> None:
+        inp = FluidInputs()
+        inp.v, inp.aux, inp.sig, inp.rart, inp.prm = v, state.aux, state.sig, state.rart, prm
+        inp.rows = rows.row(slot if f.half else 0)  # full lists: a placeholder, never written
+        wp.launch(
+            kernel,
+            hi - lo,
+            inputs=[nb, lo, x, state.kind, inp, out],
+            device=split.device,
+            block_dim=split.block_dim,
+        )
+
+    split.run(launch)
+    if f.half:
+        wp.launch(
+            finish_kernel(f),
+            split.bounds[-1],
+            inputs=[rows.row(0), state.kind, prm, out],
+            device=split.device,
+        )
+
+
+# -- reductions: the CFL rule's signal speeds, the expansion's extent ---------------------------------
 
 _SIGNAL_CACHE: dict = {}
 
@@ -476,16 +620,25 @@ def signal_kernel(kind: str):
 
     @wp.kernel(module="unique", enable_backward=False)
     def max_signal(
-        v: wp.array(dtype=wp.vec3),
-        rho: wp.array(dtype=float),
-        rho0: float,
-        c0: float,
-        gamma: float,
-        out: wp.array(dtype=float),
+        v: wp.array(dtype=wp.vec3), rho: wp.array(dtype=float), mat: Material, out: wp.array(dtype=float)
     ):
         i = wp.tid()
-        wp.atomic_max(out, 0, sound_speed(rho[i], rho0, c0, gamma))
+        wp.atomic_max(out, 0, sound_speed(rho[i], mat.rho0, mat.c0, mat.gamma))
         wp.atomic_max(out, 1, wp.length(v[i]))
 
     _SIGNAL_CACHE[kind] = max_signal
     return max_signal
+
+
+@wp.kernel
+def extent_and_volume(
+    x: wp.array(dtype=wp.vec3),
+    m: wp.array(dtype=float),
+    rho: wp.array(dtype=float),
+    out: wp.array(dtype=float),
+):
+    """out = (min x, max x, sum m/rho): the extent and volume that the followed h is taken from."""
+    i = wp.tid()
+    wp.atomic_min(out, 0, x[i][0])
+    wp.atomic_max(out, 1, x[i][0])
+    wp.atomic_add(out, 2, m[i] / rho[i])

@@ -30,7 +30,6 @@ from pathlib import Path
 
 import warp as wp
 
-from sphwarp.core import integrators
 from sphwarp.simulation import Simulation
 
 CASES = ("disk", "rings")
@@ -98,7 +97,7 @@ def bench_size(n: int, device: str | None = None, repeat: int = 3, case: str = "
     sim.step(3)
 
     def rhs():
-        integrators.evaluate(sim, start=False)  # the predicted-state slots; S and dS for solids
+        sim.system.evaluate(start=False)  # the predicted-state slots; S and dS for solids
 
     def step():
         sim.step(1)

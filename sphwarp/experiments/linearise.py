@@ -72,8 +72,8 @@ def _evaluate(sim: Simulation, x, v, rho) -> tuple[np.ndarray, np.ndarray]:
     """(dv/dt, d rho/dt) in original particle order, as float64."""
     sim.set_state(x=x, v=v, rho=rho)
     b = sim.state
-    sim.evaluate(b.x, b.v, b.rho, b.F, b.D, b.W)
-    return sim._host(b.F)[:, : sim.dim].astype(np.float64), sim._host(b.D).astype(np.float64)
+    sim.rhs.evaluate(b.x, b.v, b.rho, b.F, b.D, b.W)
+    return sim.state.to_host(b.F)[:, : sim.dim].astype(np.float64), sim.state.to_host(b.D).astype(np.float64)
 
 
 @dataclass

@@ -280,9 +280,9 @@ def check(n=3000, seed=1, steps=20) -> dict:
         rho = c.rho_init * (1.0 + 0.01 * rng.standard_normal(sim.n))
         sim.set_state(v=v, rho=rho)
         b = sim.state
-        sim.evaluate(b.x, b.v, b.rho, b.F, b.D, b.W)
+        sim.rhs.evaluate(b.x, b.v, b.rho, b.F, b.D, b.W)
         wp.synchronize()
-        F, D = sim._host(b.F)[:, :2], sim._host(b.D)
+        F, D = sim.state.to_host(b.F)[:, :2], sim.state.to_host(b.D)
         peer = _peer_from(sim, xsph)
         F64, D64, W64 = np.zeros((sim.n, 2)), np.zeros(sim.n), np.zeros((sim.n, 2))
         peer.rhs(peer.x, peer.v, peer.rho, F64, D64, W64)
@@ -292,7 +292,7 @@ def check(n=3000, seed=1, steps=20) -> dict:
 
         res = {"acc_rel": rel(F, F64), "drho_rel": rel(D, D64)}
         if xsph:
-            res["xsph_rel"] = rel(sim._host(b.W)[:, :2], W64)
+            res["xsph_rel"] = rel(sim.state.to_host(b.W)[:, :2], W64)
         sim.step(steps)
         for _ in range(steps):
             peer.step()

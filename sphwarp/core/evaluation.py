@@ -1,0 +1,228 @@
+"""One evaluation of the right-hand side at a state: neighbours, then the passes of
+:mod:`sphwarp.core.passes` in order, then the rigid bodies' accelerations."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from sphwarp.core.kernels import cubic_w_np, kernel_norm
+from sphwarp.core.neighbors import NeighborList
+from sphwarp.core.passes import (
+    Derivatives,
+    Features,
+    HalfListRows,
+    PairParams,
+    Split,
+    eos_kernel,
+    extent_and_volume,
+    finish_kernel,
+    fluid_rhs_kernel,
+    launch_eos,
+    launch_pairs,
+    launch_solid,
+    material,
+    no_rows,
+    signal_kernel,
+    solid_stress_kernel,
+)
+from sphwarp.core.rigid import RigidBodies
+from sphwarp.core.state import DeviceState
+
+
+@dataclass(frozen=True)
+class Physics:
+    """The constants of a scene that the right-hand side uses (taken from its validated config)."""
+
+    dim: int
+    eos: str  # "tait" (2.2) or "linear" (4.1)
+    rho0: float
+    c0: float
+    gamma: float
+    alpha: float  # viscosity (2.4)
+    beta: float
+    visc_all_pairs: bool
+    n: float  # exponent of f_ab^n (2.6)
+    pos_rule: bool  # the 0.01 rule (2.9)
+    xsph: bool
+    xsph_eps: float
+    g: tuple[float, ...]
+    solid: bool
+    mu: float  # shear modulus (4.8)
+    verlet: bool  # neighbours from a Verlet list (else hash-grid queries)
+    boundary: bool  # walls or rigid bodies of boundary particles
+    h_over_dp: float
+    follow: bool  # h follows the mean spacing (the 1D expansion)
+
+    def features(self, eps: float, half: bool) -> Features:
+        """The terms to compile at the artificial-pressure ``eps`` (a term whose coefficients are
+        all zero is not computed).  ``half``: each fluid pair once, from a half Verlet list."""
+        return Features(
+            viscosity=self.alpha > 0.0 or self.beta > 0.0,
+            visc_all_pairs=self.visc_all_pairs,
+            artificial_pressure=eps > 0.0 or self.pos_rule,
+            xsph=self.xsph,
+            body_force=any(gk != 0.0 for gk in self.g),
+            n_int=int(self.n) if float(self.n).is_integer() and 1 <= self.n <= 16 else 0,
+            verlet=self.verlet,
+            solid=self.solid,
+            dim=self.dim if self.solid else 0,
+            boundary=self.boundary,
+            half=half and self.verlet and not self.solid,
+        )
+
+
+class RightHandSide:
+    """dv/dt, d rho/dt, the XSPH correction (and dS/dt, the rigid bodies' accelerations) at a state.
+
+    Holds what changes between evaluations: the neighbour list, the artificial-pressure ``eps``,
+    and h and dp (which follow the mean spacing in ``follow`` mode).
+    """
+
+    def __init__(
+        self,
+        phys: Physics,
+        state: DeviceState,
+        rigid: RigidBodies | None,
+        x0: np.ndarray,
+        h: float,
+        dp: float,
+        eps: float,
+        threads: int | None = None,
+        half_lists: bool | None = None,
+        block_dim: int = 256,
+    ):
+        self.phys = phys
+        self.state = state
+        self.rigid = rigid
+        self.device = state.device
+        self.h, self.dp, self.eps = float(h), float(dp), float(eps)
+        self.split = Split(state.n, self.device, threads, block_dim)
+        # each pair once (half Verlet lists; fluids only): the CPU's default, not a GPU's
+        self.half_lists = self.device.is_cpu if half_lists is None else bool(half_lists)
+        # pair passes launched before the list check's answer (evaluate); pays where launches are async
+        self.speculate = self.device.is_cuda
+        self.mat = material(phys.rho0, phys.c0, phys.gamma)
+        self.g = wp.vec3(*(list(phys.g) + [0.0] * (3 - phys.dim)))
+        self._eos = eos_kernel(phys.eos, phys.boundary)
+        self._signal = signal_kernel(phys.eos)
+        self._reduce = wp.zeros(3, dtype=float, device=self.device)
+        pad = 4.0 * h
+        lo, hi = x0.min(axis=0) - pad, x0.max(axis=0) + pad
+        half = self.features.half
+        self.nlist = NeighborList(phys.dim, lo, hi, 2.0 * h, state.n, self.device, half=half)
+        # half lists: each CPU thread sums pair shares into its own row
+        self.rows = (
+            HalfListRows(self.split.threads, state.n, phys.xsph, self.device)
+            if half
+            else no_rows(self.device)
+        )
+
+    def close(self) -> None:
+        self.split.close()
+
+    @property
+    def features(self) -> Features:
+        return self.features_at(self.eps)
+
+    def features_at(self, eps: float) -> Features:
+        """The kernel variant run at the artificial-pressure ``eps``."""
+        return self.phys.features(eps, self.half_lists)
+
+    def kernels(self, eps: float) -> list:
+        """Every kernel an evaluation at ``eps`` launches (to compile them ahead)."""
+        f = self.features_at(eps)
+        out = [self._eos, self._signal, fluid_rhs_kernel(f)]
+        if f.half:
+            out.append(finish_kernel(f))
+        if f.solid:
+            out.append(solid_stress_kernel(f))
+        return out
+
+    def params(self) -> PairParams:
+        p, h = self.phys, self.h
+        prm = PairParams()
+        prm.h, prm.norm = h, kernel_norm(p.dim, h)
+        prm.inv_w_dp = 1.0 / float(cubic_w_np(self.dp, h, p.dim))
+        prm.eps, prm.n, prm.pos_rule = self.eps, p.n, int(p.pos_rule)
+        prm.alpha, prm.beta, prm.xsph_eps, prm.g = p.alpha, p.beta, p.xsph_eps, self.g
+        return prm
+
+    # -- the evaluation ------------------------------------------------------------------------------
+    def evaluate(self, x, v, rho, F, D, W, S=None, dS=None, A=None) -> None:
+        """F = dv/dt, D = d rho/dt and W = XSPH correction at the state (x, v, rho).
+
+        Solids: also dS = dS/dt (4.8) at the stress S, from a first pass over the neighbours.
+        Rigid bodies: their particles are first put on the bodies' current pose, and A (default
+        the bodies' predicted-state accelerations) gets (F/M + g, tau/I) from the pair loop.
+        """
+        if self.rigid is not None:
+            self.rigid.pose(x, v)
+        if self.phys.follow:
+            self.follow_expansion(x, rho)
+        nl, support = self.nlist, 2.0 * self.h
+        limit2 = None
+        if not self.phys.verlet:
+            nl.grid.build(x, support)
+        else:
+            limit2 = nl.tolerance2(support)
+            if limit2 is None:
+                nl.rebuild(x, support)
+        self.eos(rho, x, limit2)  # also checks the list, when it was not just built
+        # On a GPU the pair passes are launched before the check's answer arrives (so the device
+        # never waits for the host); if a particle has moved too far, the list is rebuilt and
+        # they run again, overwriting every output.  The CPU reads the answer first.
+        speculate = limit2 is not None and self.speculate
+        if limit2 is not None:
+            nl.request()
+            if not speculate and nl.moved():
+                nl.rebuild(x, support)
+        self.pair_passes(x, v, F, D, W, S, dS)
+        if speculate and nl.moved():
+            nl.rebuild(x, support)
+            self.pair_passes(x, v, F, D, W, S, dS)
+        if self.rigid is not None:
+            self.rigid.accelerations(x, self.state.m, F, self.rigid.A if A is None else A)
+
+    def eos(self, rho: wp.array, x: wp.array, limit2: float | None = None) -> None:
+        """The EOS pass into ``state.p`` and ``state.aux``; with ``limit2``, also the Verlet list's
+        displacement check at ``x``."""
+        nl = self.nlist
+        check = -1.0 if limit2 is None else limit2
+        launch_eos(self.split, self._eos, self.state, self.mat, rho, x, nl.x_ref, check, nl.moved_flag)
+
+    def pair_passes(self, x, v, F, D, W, S=None, dS=None) -> None:
+        """The stress pass (solids) and the pair pass, with the EOS pass already done at this state."""
+        f, prm, nb = self.features, self.params(), self.nlist.neighbours()
+        if f.solid:
+            launch_solid(self.split, solid_stress_kernel(f), nb, self.state, x, v, S, dS, prm, self.phys.mu)
+        out = Derivatives()
+        out.dvdt, out.drhodt, out.dxsph = F, D, W
+        launch_pairs(self.split, f, nb, self.state, x, v, prm, self.rows, out)
+
+    # -- reductions ------------------------------------------------------------------------------------
+    def max_signal(self) -> tuple[float, float]:
+        """(max c_s, max |v|) at the current state, for the time-step rules."""
+        self._reduce.zero_()
+        s = self.state
+        wp.launch(self._signal, s.n, inputs=[s.v, s.rho, self.mat, self._reduce], device=self.device)
+        cmax, vmax, _ = (float(r) for r in self._reduce.numpy())
+        return cmax, vmax
+
+    def follow_expansion(self, x: wp.array, rho: wp.array) -> None:
+        """One global h = h_over_dp x the current mean spacing, dp in W(dp) = that spacing.
+
+        The mean spacing is, in 1D, the mean gap between neighbours, (x_max - x_min) / (N - 1); in
+        2D/3D, (mean m/rho)^(1/D).  The 1D extent is unaffected by clumping (the mean of m/rho
+        rises where particles pair up, shrinking h).  Both lag the interior a little: the free
+        edges of the expanding chain trail the exact motion (by ~12% of the extent at t = 5), so
+        the interior runs at h ~ 1.3-1.4 of its own spacing late in the expansion.
+        """
+        n, dim = self.state.n, self.phys.dim
+        self._reduce.assign(np.array([np.inf, -np.inf, 0.0], dtype=np.float32))
+        wp.launch(extent_and_volume, n, inputs=[x, self.state.m, rho, self._reduce], device=self.device)
+        lo, hi, vol = (float(r) for r in self._reduce.numpy())
+        self.dp = (hi - lo) / (n - 1) if dim == 1 else (vol / n) ** (1.0 / dim)
+        self.h = self.phys.h_over_dp * self.dp
