@@ -232,7 +232,6 @@ def test_half_lists_match_full_lists(device, scene, overrides):
     """Each pair once (half list, b's share from a's by symmetry) = every pair from both sides:
     dv/dt, d rho/dt and XSPH agree to float32 round-off on a disordered state, with walls and a box."""
     from sphwarp import Simulation
-    from sphwarp.core import integrators
 
     sims = [Simulation.from_scene(scene, overrides, device=device, half_lists=h, threads=2) for h in (0, 1)]
     rng = np.random.default_rng(5)
@@ -243,7 +242,8 @@ def test_half_lists_match_full_lists(device, scene, overrides):
         sim.set_state(v=v, rho=rho)
         sim.system.evaluate(start=True)
         b = sim.state
-        out.append([sim.state.to_host(b.F0), sim.state.to_host(b.D0)] + ([sim.state.to_host(b.W0)] if sim.config.xsph else []))
+        host = b.to_host
+        out.append([host(b.F0), host(b.D0)] + ([host(b.W0)] if sim.config.xsph else []))
     assert sims[1].nlist.half and not sims[0].nlist.half
     pairs = [int(sim.nlist.counts.numpy().sum()) for sim in sims]
     assert 2 * pairs[1] == pairs[0]  # each pair once
