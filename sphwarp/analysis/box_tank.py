@@ -1,4 +1,7 @@
-"""Measures of the box-in-a-tank flow (SPEC section 9): free surface, wave crest, box trajectory."""
+"""Measures of the box-in-a-tank flow: free surface, wave crest, box trajectory.
+
+Paper section 5, Fig 14; docs/paper.md.
+"""
 
 from __future__ import annotations
 

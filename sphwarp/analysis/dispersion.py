@@ -1,4 +1,4 @@
-"""Linear dispersion relation of SPH on a lattice (paper section 3; SPEC section 5).
+"""Linear dispersion relation of SPH on a lattice (paper section 3, (3.1)-(3.27); docs/paper.md).
 
 Setting: an infinite square lattice (2D) or chain (1D) of spacing dp, uniform density rho, mass
 m = rho dp^D, inviscid equations (3.1)-(3.3) with the artificial pressure (2.4)-(2.8), EOS Tait
@@ -23,7 +23,7 @@ S1 = k^.M1.k^ (3.13), S2 = k^.M2.k^ (3.14), S3 = k^.S3 (3.15).
 ``hessian="directional"`` (default) uses H as above: the correct linearisation, confirmed by the
 direct linearisation of the solver (:mod:`sphwarp.experiments.linearise`).  ``hessian="laplacian"``
 replaces H[g] by the Laplacian (g'' + g'/r) I, which reproduces the paper's numbers (5.71 in (3.17),
-eps = 0.22, eps_crit ~ 0.19 at h = 1.3 dp): SPEC section 5, "Known discrepancy".
+eps = 0.22, eps_crit ~ 0.19 at h = 1.3 dp): see docs/dispersion.md.
 ``r_model="constant"`` freezes R at its uniform value (the paper); ``"perturbed"`` lets
 R_a = eps |P_a|/rho_a^2 follow rho_a (the S4 term), which is what the solver computes.
 

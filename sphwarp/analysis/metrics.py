@@ -1,6 +1,6 @@
-"""Metrics of SPEC sections 6-7 and the issue's clumping measures.
+"""Metrics of the 1D expansion and the disk (paper section 4, Figs 7-11; docs/paper.md), and clumping.
 
-Expansion (section 7): exact solution zeta(t) = zeta0 / (1 + zeta0 t), v = zeta x,
+Expansion (paper (4.2)-(4.4)): exact solution zeta(t) = zeta0 / (1 + zeta0 t), v = zeta x,
 rho = rho0 / (1 + zeta0 t); velocity error over the central fraction of the initial extent;
 central-particle density error; 1D spacing metric ``adj``.
 Clumping (2D/3D): nearest-neighbour distances in units of dp: f05, f07, dmin.

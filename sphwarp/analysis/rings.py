@@ -1,4 +1,4 @@
-"""Metrics of the colliding rubber rings (paper section 4, Figs 12-13; SPEC section 8).
+"""Metrics of the colliding rubber rings (paper section 4, Figs 12-13; docs/paper.md).
 
 Fragments: connected components of the graph joining particles of one ring closer than
 ``link`` (default 1.5 dp; the count is reported for 1.3, 1.5 and 1.7 dp to show the rule is
