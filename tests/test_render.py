@@ -11,7 +11,8 @@ import pytest
 from sphwarp import Simulation
 from sphwarp.io import HDF5Writer
 from sphwarp.ui.cli import main
-from sphwarp.ui.render import colormap, draw_text, text_width
+from sphwarp.ui.colors import colormap
+from sphwarp.ui.render import draw_text, text_width
 
 
 @pytest.fixture(scope="module")
@@ -84,9 +85,9 @@ def test_bad_inputs(tmp_path, capsys):
 def test_stress_field_for_solids(tmp_path):
     """Colour by stress: the equivalent stress of a solid's S; a fluid file refuses it in one line."""
     from sphwarp import Simulation
+    from sphwarp.analysis.fields import equivalent_stress, field_values
     from sphwarp.io import HDF5Writer
     from sphwarp.ui.cli import main
-    from sphwarp.ui.viewer import equivalent_stress, field_values
 
     S = np.zeros((2, 2, 2))
     S[0, 0, 1] = S[0, 1, 0] = 1.0  # pure shear: sqrt(3/2 * 2) = sqrt(3)

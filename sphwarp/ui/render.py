@@ -15,34 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-# Viridis at 9 stops (enough for a smooth linear interpolation).
-_VIRIDIS = np.array(
-    [
-        [68, 1, 84],
-        [71, 44, 122],
-        [59, 81, 139],
-        [44, 113, 142],
-        [33, 144, 141],
-        [39, 173, 129],
-        [92, 200, 99],
-        [170, 220, 50],
-        [253, 231, 37],
-    ],
-    dtype=np.float64,
-)
-
-
-def colormap(u: np.ndarray) -> np.ndarray:
-    """Viridis colours (uint8 RGB, shape (..., 3)) of values u in [0, 1] (clipped; NaN -> grey)."""
-    u = np.asarray(u, dtype=np.float64)
-    nan = ~np.isfinite(u)
-    s = np.clip(np.nan_to_num(u), 0.0, 1.0) * (len(_VIRIDIS) - 1)
-    i = np.minimum(s.astype(int), len(_VIRIDIS) - 2)
-    f = (s - i)[..., None]
-    out = (_VIRIDIS[i] * (1.0 - f) + _VIRIDIS[i + 1] * f).round().astype(np.uint8)
-    out[nan] = 128
-    return out
-
+from sphwarp.analysis.fields import SOLID_FIELDS, field_values
+from sphwarp.ui.colors import colormap
 
 # 3x5 bitmap font: each glyph is 5 rows of 3 bits (MSB = left column).
 _FONT = {
@@ -146,9 +120,7 @@ def colour_bar(img: np.ndarray, lo: float, hi: float, x0: int, width: int = 16, 
 
 
 def frame_values(f, field: str, k: int) -> np.ndarray:
-    """The colour-map values of frame k of an open run file (see viewer.field_values)."""
-    from sphwarp.ui.viewer import field_values
-
+    """The colour-map values of frame k of an open run file (see :func:`field_values`)."""
     return field_values(field, f["rho"][k], f["p"][k], f["v"][k], f["S"][k] if "S" in f else None)
 
 
@@ -168,8 +140,6 @@ def render_file(
     """
     import h5py
     import imageio.v2 as imageio
-
-    from sphwarp.ui.viewer import SOLID_FIELDS
 
     if field not in SOLID_FIELDS:
         raise ValueError(f"unknown field {field!r} (expected one of {', '.join(SOLID_FIELDS)})")
