@@ -43,11 +43,18 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-from sphwarp.ui.viewer import CHROMIUM_FLAGS  # noqa: E402
-
 CHROMIUM = os.environ.get("SPHWARP_CHROMIUM", "/usr/bin/chromium")
+# As the browser tests start it: no GPU, WebGL in software (SwiftShader), no background traffic.
+CHROMIUM_FLAGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--enable-unsafe-swiftshader",
+]
 SETTLE_S = 0.6  # stepping before a window opens (the stream starts, or the browser goes idle)
 
 
@@ -92,8 +99,9 @@ def worker(kind: str, scene: str, fps: float) -> None:
         from sphwarp.ui.viewer import Viewer
 
         viewer = Viewer(sim, port=0, fps=fps, playing=False).start()
-    display = getattr(viewer, "_proc", None)  # the display process (none in an in-process viewer)
-    print(json.dumps({"url": viewer and viewer.url, "display_pid": display and display.pid}))
+    # the display process (an --against tree may predate display_pid: none counted there)
+    display_pid = getattr(viewer, "display_pid", None)
+    print(json.dumps({"url": viewer and viewer.url, "display_pid": display_pid}))
     sys.stdout.flush()
     for line in sys.stdin:
         cmd = line.split()
@@ -130,11 +138,10 @@ def worker(kind: str, scene: str, fps: float) -> None:
 class _Worker:
     def __init__(self, kind: str, args, root: str | None = None):
         cmd = [sys.executable, __file__, "--worker", kind, "--scene", args.scene, "--fps", str(args.fps)]
-        cmd += ["--root", root] if root else []
-        env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-        self.p = subprocess.Popen(
-            cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=ROOT
-        )
+        env = dict(os.environ)
+        if root:  # the sphwarp tree to measure, ahead of the one this Python imports
+            env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        self.p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
         self.info = self._answer()
 
     def _answer(self) -> dict:
@@ -184,7 +191,7 @@ def _decoy_page(scene: str, fps: float) -> str:
     from sphwarp.scenes import build
 
     from sphwarp import load_scene
-    from sphwarp.ui.render import colormap
+    from sphwarp.ui.colors import colormap
 
     config = load_scene(scene)
     x0 = build(config).x
@@ -308,11 +315,8 @@ def main() -> None:
         "--against", metavar="DIR", help="compare with the viewer of another sphwarp tree (a git worktree)"
     )
     ap.add_argument("--worker", choices=("bare", "viewer"), help=argparse.SUPPRESS)
-    ap.add_argument("--root", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
-        if args.root:  # the sphwarp to measure, ahead of this tree's
-            sys.path.insert(0, args.root)
         worker(args.worker, args.scene, args.fps)
         return
     print(f"load average at start: {_load()}")

@@ -1,0 +1,106 @@
+"""Replay of a written run (an HDF5 file of :mod:`sphwarp.io`) in the browser, in one process."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sphwarp.analysis.fields import field_values
+from sphwarp.ui.display import Display, Readout
+
+
+class ReplayViewer(Display):
+    """Replay an HDF5 run file (:mod:`sphwarp.io`) with a frame slider and play/pause."""
+
+    def __init__(self, path: str | Path, host: str = "127.0.0.1", port: int = 8080, fps: float = 10.0):
+        import h5py
+
+        self.path = Path(path)
+        self.f = h5py.File(self.path, "r")
+        f = self.f
+        self.t = f["t"][()]
+        self.steps = f["step"][()]
+        self.frames = len(self.t)
+        if self.frames == 0:
+            raise ValueError(f"{self.path}: the file has no frames")
+        dim = int(f.attrs["dim"])
+        import json
+
+        config = json.loads(f.attrs["config"])
+        x = f["x"]
+        lo = np.min([x[0].min(axis=0), x[-1].min(axis=0)], axis=0)
+        hi = np.max([x[0].max(axis=0), x[-1].max(axis=0)], axis=0)
+        dp = float(config.get("dp", 1.0))
+        super().__init__(dim, lo - 2 * dp, hi + 2 * dp, dp, host, port, f"sphwarp replay {self.path.name}")
+        self.playing = False
+        self.fps = fps
+        self.shown: list[int] = []  # frame indices in the order they were shown
+        self.current = -1
+        self._stop = threading.Event()
+        gui = self.server.gui
+        gui.add_markdown(f"**replay** {self.path.name} — {int(f.attrs['n'])} particles, {self.frames} frames")
+        self.play_button = gui.add_button("Play")
+        self.slider = gui.add_slider("frame", 0, max(self.frames - 1, 0), 1, 0)
+        self.fps_slider = gui.add_slider("frames/s", 1, 30, 1, int(fps))
+        with gui.add_folder("colour"):
+            self._add_colour_controls(gui, solid="S" in f)
+        with gui.add_folder("readout"):
+            self.readout = Readout(gui, ("t", "step", "frame"))
+
+        @self.play_button.on_click
+        def _(_e):
+            self.playing = not self.playing
+            if self.playing and self.slider.value >= self.frames - 1:
+                self.slider.value = 0
+            self.play_button.label = "Pause" if self.playing else "Play"
+
+        @self.slider.on_update
+        def _(_e):
+            self.refresh()
+
+        self._thread = threading.Thread(target=self._play_loop, name="sphwarp-replay", daemon=True)
+
+    def start(self) -> ReplayViewer:
+        self.refresh()
+        self._thread.start()
+        return self
+
+    def refresh(self) -> None:
+        k = int(self.slider.value)
+        with self._lock:
+            f = self.f
+            x, v, rho, p = f["x"][k], f["v"][k], f["rho"][k], f["p"][k]
+            S = f["S"][k] if "S" in f else None
+        values = field_values(self.field.value, rho, p, v, S)
+        self.show(x, self.colours(values))
+        if k != self.current:
+            self.current = k
+            self.shown.append(k)
+        self.readout["t"] = f"{self.t[k]:.6g}"
+        self.readout["step"] = str(int(self.steps[k]))
+        self.readout["frame"] = f"{k} / {self.frames - 1}"
+        self.readout.flush()
+
+    def _play_loop(self) -> None:
+        while not self._stop.is_set():
+            time.sleep(1.0 / max(float(self.fps_slider.value), 1.0))
+            if self.playing:
+                k = int(self.slider.value)
+                if k >= self.frames - 1:
+                    self.playing = False
+                    self.play_button.label = "Play"
+                else:
+                    self.slider.value = k + 1  # fires refresh
+
+    def stop(self) -> None:
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        self.stop_server()
+        with self._lock:
+            self.f.close()
