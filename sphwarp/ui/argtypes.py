@@ -1,9 +1,13 @@
-"""argparse value types shared by the command-line modules: checked numbers with one-line errors."""
+"""What the command-line modules share: :class:`UsageError` and checked argparse value types."""
 
 from __future__ import annotations
 
 import argparse
 import math
+
+
+class UsageError(Exception):
+    """A user error: ``sphwarp`` prints it as one line ``sphwarp: error: ...`` and exits with 2."""
 
 
 def number(kind: type = float, lo: float | None = None, hi: float | None = None, strict: bool = False):

@@ -13,12 +13,10 @@ import os
 import sys
 from pathlib import Path
 
+from sphwarp.analysis.fields import SOLID_FIELDS
 from sphwarp.config import ConfigError, builtin_scenes, load_scene, parse_override
-from sphwarp.ui.argtypes import number, port, positive_float, positive_int
-
-
-class UsageError(Exception):
-    pass
+from sphwarp.ui import dispersion_cli
+from sphwarp.ui.argtypes import UsageError, number, port, positive_float, positive_int
 
 
 class _Parser(argparse.ArgumentParser):
@@ -95,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     rd = sub.add_parser("render", help="render a .h5 run file to .mp4, .gif or a folder of PNG frames")
     rd.add_argument("file", help="HDF5 run file (sphwarp run --out)")
     rd.add_argument("--out", required=True, help="movie.mp4, movie.gif or a folder for PNG frames")
-    rd.add_argument("--field", choices=["pressure", "density", "speed", "stress"], default="pressure")
+    rd.add_argument("--field", choices=SOLID_FIELDS, default="pressure")
     rd.add_argument("--fps", type=positive_float, default=10.0, help="frames per second (default 10)")
     rd.add_argument("--size", type=positive_int, default=640, help="plot size in pixels (default 640)")
     rd.add_argument("--range", type=float, nargs=2, metavar=("MIN", "MAX"), help="fixed colour range")
@@ -166,8 +164,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the jobs on a Dask cluster (tcp://host:port; needs the dask extra)",
     )
     st.add_argument("--quick", action="store_true", help="coarse grids (a few minutes on 2 cores)")
-
-    from sphwarp.ui import dispersion_cli
 
     dispersion_cli.add_parser(sub)
     return p
@@ -573,8 +569,6 @@ def cmd_stress(args) -> int:
 
 
 def cmd_dispersion(args) -> int:
-    from sphwarp.ui import dispersion_cli
-
     return dispersion_cli.run(args)
 
 

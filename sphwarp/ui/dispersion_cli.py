@@ -4,8 +4,8 @@
         [--r-model constant|perturbed] [--branch longitudinal|transverse] [--csv F] [--png F] [--json]
     sphwarp dispersion critical --rho 0.95 --h 1.3 --n 4 --angle 0 [...] [--json]
 
-Units: dp = rho0 = c0 = 1 (k in 1/dp; omega/c_s printed).  Bad values raise UsageError (one line,
-exit code 2, through :func:`sphwarp.ui.cli.main`).
+Units: dp = rho0 = c0 = 1 (k in 1/dp; omega/c_s printed).  Bad values raise
+:class:`~sphwarp.ui.argtypes.UsageError` (one line, exit code 2, through :func:`sphwarp.ui.cli.main`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import math
 from pathlib import Path
 
 from sphwarp.analysis import dispersion as disp
-from sphwarp.ui.argtypes import number
+from sphwarp.ui.argtypes import UsageError, number
 
 _positive = number(float, 0.0, strict=True)
 _angle = number(float)  # degrees
@@ -63,8 +63,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _lattice(args, eps: float):
-    from sphwarp.ui.cli import UsageError
-
     kmax = args.kmax
     if kmax not in ("pi", "zone"):
         try:
@@ -96,8 +94,6 @@ def _lattice(args, eps: float):
 
 
 def _check_output(path: str | None, suffix: str, flag: str) -> None:
-    from sphwarp.ui.cli import UsageError
-
     if path is None:
         return
     out = Path(path)
@@ -136,8 +132,6 @@ def _curve(args) -> int:
         try:
             import matplotlib
         except ImportError:
-            from sphwarp.ui.cli import UsageError
-
             raise UsageError("--png needs matplotlib: pip install 'sphwarp[figures]'") from None
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
