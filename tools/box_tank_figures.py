@@ -16,18 +16,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
+from gif_frames import save_gif  # tools/, the script's own folder
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from gif_frames import save_gif  # noqa: E402  (tools/, the script's own folder)
-
-from sphwarp.core.particles import FLUID, WALL  # noqa: E402
-from sphwarp.core.rigid import box_bottom  # noqa: E402
-from sphwarp.io import read_run  # noqa: E402
+from sphwarp.core.particles import FLUID, WALL
+from sphwarp.core.rigid import box_bottom
+from sphwarp.io import read_run
 
 
 def bottoms(d: dict) -> np.ndarray:

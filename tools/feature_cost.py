@@ -41,12 +41,18 @@ import json, sys, time
 import warp as wp
 wp.config.log_level = wp.LOG_WARNING
 from sphwarp import Simulation
-from sphwarp.experiments.bench import _timed, lattice_overrides, loaded_modules
+from sphwarp.experiments.bench import lattice_overrides, loaded_modules
 scene, n, ov, device = json.loads(sys.argv[1])
 base = lattice_overrides(n) if scene == "disk" else {}
 sim = Simulation.from_scene(scene, {**base, **ov}, device=device)
 sim.step(3)
-ms = 1e3 * _timed(lambda: sim.step(1), sim.device)
+def batch(k):  # seconds per step over k steps
+    t0 = time.perf_counter()
+    sim.step(k)
+    wp.synchronize_device(sim.device)
+    return (time.perf_counter() - t0) / k
+k = max(1, int(0.3 / max(batch(1), 1e-6)))  # batches of ~0.3 s, the best of 3 (the machine is shared)
+ms = 1e3 * min(batch(k) for _ in range(3))
 names = loaded_modules()
 print(json.dumps({"n": sim.n, "ms_per_step": ms, "modules": names}))
 """

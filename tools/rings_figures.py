@@ -17,17 +17,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
+from gif_frames import save_gif  # tools/, the script's own folder
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from gif_frames import save_gif  # noqa: E402  (tools/, the script's own folder)
-
-from sphwarp.analysis.rings import US_PER_UNIT  # noqa: E402
-from sphwarp.io import read_run  # noqa: E402
+from sphwarp.analysis.rings import US_PER_UNIT
+from sphwarp.io import read_run
 
 COLOURS = ("tab:blue", "tab:red")
 

@@ -11,17 +11,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from sphwarp import Simulation  # noqa: E402
-from sphwarp.analysis import rings as rm  # noqa: E402
-from sphwarp.core.neighbors import nearest_distances  # noqa: E402
+from sphwarp import Simulation
+from sphwarp.analysis import rings as rm
+from sphwarp.core.neighbors import nearest_distances
 
 
 def main(argv=None) -> int:

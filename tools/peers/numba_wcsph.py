@@ -3,10 +3,11 @@
     python tools/peers/numba_wcsph.py [--n 160000] [--threads 1 2] [--xsph] [--check] [--json]
 
 Needs numba (a tool, not a dependency of sphwarp: `pip install numba` into a separate venv; see
-README.md, section Peers).  The same physics and integrator as `sphwarp bench` (the disk lattice
-of `sphwarp.experiments.bench.lattice_overrides`): 2D cubic spline, h = 1.3 dp,
-Tait EOS (gamma = 7, c0 = rho0 = 1),
-continuity density (3.2), Monaghan viscosity on approaching pairs (alpha = 0.01, beta = 0.02),
+README.md, section Peers); ``--check`` also imports sphwarp (run_peers.py puts this tree on
+PYTHONPATH; by hand: ``PYTHONPATH=. /tmp/peervenv/bin/python tools/peers/numba_wcsph.py --check``).
+The same physics and integrator as `sphwarp bench` (the disk lattice of
+`sphwarp.experiments.bench.lattice_overrides`): 2D cubic spline, h = 1.3 dp, Tait EOS (gamma = 7,
+c0 = rho0 = 1), continuity density (3.2), Monaghan viscosity on approaching pairs (alpha = 0.01, beta = 0.02),
 artificial pressure (eps = 0.2, n = 4, W(dp) at the lattice spacing), optionally XSPH (4.14,
 xsph_eps = 0.5; off in `sphwarp bench`), and the paper's predictor-corrector (A4)-(A8) with two
 evaluations per step.
@@ -27,8 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import sys
 import time
 
 import numba
@@ -269,8 +268,6 @@ def _peer_from(sim, xsph):
 
 def check(n=3000, seed=1, steps=20) -> dict:
     """One RHS and ``steps`` full steps against sphwarp (float32) from the same perturbed state."""
-    import warp as wp
-
     out = {"n": None}
     for xsph in (False, True):
         sim = _sphwarp_sim(n, xsph, {"noise": 0.1, "seed": seed})
@@ -279,10 +276,8 @@ def check(n=3000, seed=1, steps=20) -> dict:
         v = 0.05 * c.c0 * rng.standard_normal((sim.n, 2))
         rho = c.rho_init * (1.0 + 0.01 * rng.standard_normal(sim.n))
         sim.set_state(v=v, rho=rho)
-        b = sim.state
-        sim.evaluate(b.x, b.v, b.rho, b.F, b.D, b.W)
-        wp.synchronize()
-        F, D = sim._host(b.F)[:, :2], sim._host(b.D)
+        d = sim.derivatives()
+        F, D = d["dvdt"], d["drhodt"]
         peer = _peer_from(sim, xsph)
         F64, D64, W64 = np.zeros((sim.n, 2)), np.zeros(sim.n), np.zeros((sim.n, 2))
         peer.rhs(peer.x, peer.v, peer.rho, F64, D64, W64)
@@ -292,7 +287,7 @@ def check(n=3000, seed=1, steps=20) -> dict:
 
         res = {"acc_rel": rel(F, F64), "drho_rel": rel(D, D64)}
         if xsph:
-            res["xsph_rel"] = rel(sim._host(b.W)[:, :2], W64)
+            res["xsph_rel"] = rel(d["xsph"], W64)
         sim.step(steps)
         for _ in range(steps):
             peer.step()
@@ -345,7 +340,6 @@ def main() -> None:
     ap.add_argument("--check", action="store_true", help="compare with sphwarp on a small lattice and exit")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
-    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
     if a.check:
         print(json.dumps(check()))
         return

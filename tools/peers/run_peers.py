@@ -48,6 +48,7 @@ def run_json(cmd: list[str], lock: str | None, env: dict | None = None) -> tuple
     if lock and shutil.which("flock"):
         cmd = ["flock", lock, *cmd]
     env = dict(os.environ, **(env or {}))
+    # the peer venv has no sphwarp installed: every case imports this tree's
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
     r = subprocess.run(
         cmd,

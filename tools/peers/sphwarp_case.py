@@ -6,18 +6,30 @@ elliptical drop, on a chosen number of CPU threads.
 
 ``lattice`` is the `sphwarp bench` configuration (`sphwarp.experiments.bench.lattice_overrides`); ``drop`` is
 scene `elliptical_drop` with dp = 2R / (2 nx), so nx = 100 gives ~31k particles like PySPH's
-`--nx 100`, and dt = 0.2 h / c0 as in the scene file.  Warm, best of 3 batches
-(`sphwarp.experiments.bench._timed`).
+`--nx 100`, and dt = 0.2 h / c0 as in the scene file.  Warm, best of 3 batches of ~0.3 s.
+
+Run it with a Python that imports sphwarp (run_peers.py puts this tree on PYTHONPATH).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
-import sys
+import time
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
+
+def step_seconds(sim, batch_s: float = 0.3, repeat: int = 3) -> float:
+    """Warm seconds per step: the best of ``repeat`` batches of about ``batch_s`` (the machine is shared)."""
+    import warp as wp
+
+    def batch(k: int) -> float:
+        t0 = time.perf_counter()
+        sim.step(k)
+        wp.synchronize_device(sim.device)
+        return (time.perf_counter() - t0) / k
+
+    k = max(1, int(batch_s / max(batch(1), 1e-6)))
+    return min(batch(k) for _ in range(repeat))
 
 
 def main() -> None:
@@ -36,7 +48,7 @@ def main() -> None:
     wp.config.log_level = wp.LOG_WARNING
     wp.config.quiet = True
     from sphwarp import Simulation
-    from sphwarp.experiments.bench import _timed, lattice_overrides
+    from sphwarp.experiments.bench import lattice_overrides
 
     if a.case == "lattice":
         ov = lattice_overrides(a.n)
@@ -51,7 +63,7 @@ def main() -> None:
             threads=a.threads,
         )
     sim.step(3)
-    t = _timed(lambda: sim.step(1), sim.device)
+    t = step_seconds(sim)
     res = {
         "case": a.case,
         "n": sim.n,
