@@ -4,7 +4,7 @@ transverse branch, the direct linearisation of the solver against both forms, an
 
     python tools/dispersion_figures.py [--out out/dispersion] [--no-solver]
 
-SPEC section 5; sphwarp.analysis.dispersion, sphwarp.experiments.linearise.
+The paper's section 3, (3.12)-(3.15); sphwarp.analysis.dispersion, sphwarp.experiments.linearise.
 """
 
 from __future__ import annotations

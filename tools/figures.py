@@ -4,8 +4,10 @@
 
 Each simulation runs once and feeds every figure that needs it:
 
-* disk (SPEC section 6), eps = 0 and 0.2, 1000 steps (t = 1.04): Figs 7-8;
-* expansion_1d (SPEC section 7), eps = 0 and 0.2, to t = 5 with a callback every step: Figs 9-11;
+* disk (the paper's section 4, "Dynamics of a Disk"), eps = 0 and 0.2, 1000 steps (t = 1.04):
+  Figs 7-8;
+* expansion_1d (section 4, the 1D expansion with its exact solution), eps = 0 and 0.2, to t = 5
+  with a callback every step: Figs 9-11;
 * sphere (the disk's 3D counterpart), eps = 0 and 0.2, 400 steps (t = 1.04): a central slab.
 
 Writes PNGs and ``summary.json`` (the key numbers) to DIR, default ``out/figures``; with ``--only``

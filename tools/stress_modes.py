@@ -1,8 +1,8 @@
 """Which lattice mode makes the disk clump, and does it grow at the linear rate? (issue 7)
 
-For each (rho_init, eps) the disk (SPEC section 6) runs until f05 > 0.05 or t = 2.08, and every
-0.01 time units records, over the interior particles (initial radius < R - 4 h, away from the free
-surface), the longitudinal and transverse k = pi axis-mode amplitudes of
+For each (rho_init, eps) the disk (the paper's section 4, Figs 7-8) runs until f05 > 0.05 or
+t = 2.08, and every 0.01 time units records, over the interior particles (initial radius < R - 4 h,
+away from the free surface), the longitudinal and transverse k = pi axis-mode amplitudes of
 :func:`sphwarp.experiments.stress.axis_modes`, the mean interior density and pressure.
 
 The disk does not stay at rho_init: it contracts within a sound-crossing time (R / c0 = 0.1) and
@@ -12,7 +12,7 @@ branch named, 0 where that branch is stable) and integrated over the window wher
 the dominant component is between A_LO and A_HI dp (the linear regime above the start-up level):
 "predicted e-folds" = int sigma_lin(rho_in(t)) dt against "measured e-folds" = ln(A_end / A_start).
 
-    PYTHONPATH=. python tools/stress_modes.py [--out out/stress/modes.csv]
+    python tools/stress_modes.py [--out out/stress/modes.csv]
 """
 
 from __future__ import annotations
