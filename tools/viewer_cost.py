@@ -139,9 +139,12 @@ class _Worker:
     def __init__(self, kind: str, args, root: str | None = None):
         cmd = [sys.executable, __file__, "--worker", kind, "--scene", args.scene, "--fps", str(args.fps)]
         env = dict(os.environ)
-        if root:  # the sphwarp tree to measure, ahead of the one this Python imports
+        if root:  # the sphwarp tree to measure, ahead of the one this Python imports (and in it,
+            # where an older viewer's display process looks first)
             env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
-        self.p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+        self.p = subprocess.Popen(
+            cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=root
+        )
         self.info = self._answer()
 
     def _answer(self) -> dict:

@@ -22,7 +22,6 @@ import math
 import mmap
 import os
 import queue
-import site
 import socket
 import subprocess
 import sys
@@ -118,19 +117,16 @@ class Viewer(Waitable):
         self._conn = Connection(ours.detach())
         fds = (theirs.fileno(), shm_fd)
         # A fresh interpreter, not multiprocessing, so the caller's __main__ is never re-run. It
-        # imports this same sphwarp: a source tree's folder goes first on its PYTHONPATH (an
-        # installed one is found anyway; site-packages ahead of the standard library could shadow
-        # it). Its own session: a Ctrl-C at the terminal reaches only this process, which then
-        # stops it. No GPU: it only draws (and counts f05 on the CPU).
-        root = str(Path(__file__).resolve().parents[2])
-        path = os.environ.get("PYTHONPATH", "")
-        if root not in (*site.getsitepackages(), site.getusersitepackages()):
-            path = os.pathsep.join(p for p in (root, path) if p)
+        # starts in the folder that holds this sphwarp, which `-c` puts first on its path, so it
+        # imports this same sphwarp (not one in the caller's working folder). Its own session: a
+        # Ctrl-C at the terminal reaches only this process, which then stops it. No GPU: it only
+        # draws (and counts f05 on the CPU).
         code = "import sys; from sphwarp.ui.live import display_main; display_main(*map(int, sys.argv[1:]))"
         self._proc = subprocess.Popen(
             [sys.executable, "-c", code, *map(str, fds)],
             pass_fds=fds,
-            env=dict(os.environ, CUDA_VISIBLE_DEVICES="", PYTHONPATH=path),
+            cwd=Path(__file__).resolve().parents[2],
+            env=dict(os.environ, CUDA_VISIBLE_DEVICES=""),
             stdout=subprocess.DEVNULL,
             start_new_session=True,
         )
