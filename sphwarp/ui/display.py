@@ -11,6 +11,7 @@ import html
 import math
 import threading
 import time
+from types import ModuleType
 
 import numpy as np
 
@@ -20,7 +21,8 @@ from sphwarp.ui.colors import colormap
 MAX_POINTS = 500_000  # clouds above this are subsampled for display (the simulation is not)
 
 
-def import_viser():
+def import_viser() -> ModuleType:
+    """The viser module, or a one-line RuntimeError saying how to install it."""
     try:
         import viser
     except ImportError as e:  # pragma: no cover - viser is a dependency, absent on some GPU hosts
@@ -29,12 +31,14 @@ def import_viser():
 
 
 def pad3(x: np.ndarray) -> np.ndarray:
+    """float32 (N, 3) positions from (N, D): viser draws in 3D (1D and 2D lie in z = 0)."""
     out = np.zeros((x.shape[0], 3), dtype=np.float32)
     out[:, : x.shape[1]] = x
     return out
 
 
 def fmt_value(v: float) -> str:
+    """A readout number: 4 significant digits, or inf / nan as they are."""
     return f"{v:.4g}" if math.isfinite(v) else str(v)
 
 
