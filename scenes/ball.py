@@ -6,10 +6,16 @@ paper's 50 x 50 disk), at rest with uniform density rho_init, mass rho_init dp^D
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
 
-from sphwarp.config import Config, ConfigError
-from sphwarp.core.particles import Particles, jitter, lattice
+import numpy as np
+from sphwarp.scenes.geometry import jitter, lattice
+
+from sphwarp.core.particles import Particles
+from sphwarp.schema import Builder, ConfigError, positive
+
+if TYPE_CHECKING:
+    from sphwarp.config import Config
 
 
 def build(c: Config) -> Particles:
@@ -22,3 +28,18 @@ def build(c: Config) -> Particles:
     return Particles(
         x=x, v=np.zeros_like(x), rho=np.full(n, c.rho_init), m=np.full(n, c.rho_init * c.dp**c.dim)
     )
+
+
+BUILDERS = [
+    Builder(
+        name,
+        dim=dim,
+        keys={
+            "rho_init": positive(0.98, "initial density"),
+            "radius": positive(0.1, f"{what} radius R"),
+        },
+        build=build,
+        doc=f"a {what} of fluid at uniform density, at rest",
+    )
+    for name, dim, what in (("disk", 2, "disk"), ("sphere", 3, "ball"))
+]

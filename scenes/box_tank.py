@@ -19,10 +19,15 @@ Body codes: 0 fluid, 1 wall, 2 box.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from sphwarp.config import Config, ConfigError
 from sphwarp.core.particles import FLUID, RIGID, WALL, Particles, RigidBody
+from sphwarp.schema import Builder, ConfigError, Key, nonneg, positive
+
+if TYPE_CHECKING:
+    from sphwarp.config import Config
 
 
 def hydrostatic_density(c: Config, y: np.ndarray) -> np.ndarray:
@@ -104,3 +109,35 @@ def build(c: Config) -> Particles:
     if c.box:
         v[body == RIGID, 1] = c.box_vy
     return Particles(x=x, v=v, rho=rho, m=m, body=body, boundary=True, rigid=rigid)
+
+
+BUILDERS = [
+    Builder(
+        "box_tank",
+        dim=2,
+        keys={
+            "tank_length": positive(1.0, "tank length (inner, x)", unit="m"),
+            "tank_height": positive(0.4, "wall height above the floor", unit="m"),
+            "depth": nonneg(0.15, "still-water depth (0: an empty tank)", unit="m"),
+            "wall_layers": Key("int", 3, "layers of boundary particles in walls and box (cover 2h)", lo=1),
+            "box": Key("bool", True, "drop the rigid box (false: still water only)"),
+            "box_width": positive(0.2, "box width", unit="m"),
+            "box_height": positive(0.1, "box height", unit="m"),
+            "box_x": nonneg(0.02, "box's left face: distance from the tank's left wall", unit="m"),
+            "box_bottom": Key("float", 0.2, "initial height of the box bottom above the floor", unit="m"),
+            "box_density": positive(
+                2000.0, "box density (mass per unit depth: density x width x height)", unit="kg/m^3"
+            ),
+            "box_angle": Key("float", 0.0, "initial tilt of the box", unit="rad"),
+            "box_vy": Key("float", 0.0, "initial vertical velocity of the box", unit="m/s"),
+            "box_motion": Key(
+                "str",
+                "free",
+                "free (translation and rotation) or vertical (held in guide rails: y only)",
+                choices=("free", "vertical"),
+            ),
+        },
+        build=build,
+        doc="a weighted rigid box falling into a water tank (paper section 5)",
+    )
+]

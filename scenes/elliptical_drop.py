@@ -9,10 +9,16 @@ rho_init, mass rho_init dp^2.  The reference solution (semi-axes a(t), b(t)) is
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
 
-from sphwarp.config import Config
-from sphwarp.core.particles import Particles, jitter, lattice
+import numpy as np
+from sphwarp.scenes.geometry import jitter, lattice
+
+from sphwarp.core.particles import Particles
+from sphwarp.schema import Builder, nonneg, positive
+
+if TYPE_CHECKING:
+    from sphwarp.config import Config
 
 
 def build(c: Config) -> Particles:
@@ -22,3 +28,18 @@ def build(c: Config) -> Particles:
     x = jitter(x, c.noise, c.dp, c.seed)
     n = len(x)
     return Particles(x=x, v=v, rho=np.full(n, c.rho_init), m=np.full(n, c.rho_init * c.dp**2))
+
+
+BUILDERS = [
+    Builder(
+        "elliptical_drop",
+        dim=2,
+        keys={
+            "rho_init": positive(1.0, "initial density"),
+            "radius": positive(0.1, "drop radius R"),
+            "strain_rate": nonneg(1.0, "A0 of the initial velocity v = (-A0 x, A0 y)"),
+        },
+        build=build,
+        doc="a circular drop in a straining flow (Monaghan 1994)",
+    )
+]

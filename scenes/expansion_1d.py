@@ -5,10 +5,16 @@ Particles uniform on [-L, L] at spacing dp (201 for L = 10, dp = 0.1), rho = rho
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
 
-from sphwarp.config import Config, ConfigError
-from sphwarp.core.particles import MAX_LATTICE_POINTS, Particles, jitter
+import numpy as np
+from sphwarp.scenes.geometry import MAX_LATTICE_POINTS, jitter
+
+from sphwarp.core.particles import Particles
+from sphwarp.schema import Builder, ConfigError, Key, positive
+
+if TYPE_CHECKING:
+    from sphwarp.config import Config
 
 
 def build(c: Config) -> Particles:
@@ -24,3 +30,17 @@ def build(c: Config) -> Particles:
     x = jitter(x, c.noise, c.dp, c.seed)
     n = len(x)
     return Particles(x=x, v=v, rho=np.full(n, c.rho0), m=np.full(n, c.rho0 * c.dp))
+
+
+BUILDERS = [
+    Builder(
+        "expansion_1d",
+        dim=1,
+        keys={
+            "zeta0": Key("float", 1.0, "initial velocity gradient, v = zeta0 x"),
+            "half_width": positive(10.0, "initial half-width L: particles on [-L, L]"),
+        },
+        build=build,
+        doc="1D gas expanding from rest density with v = zeta0 x (paper section 4)",
+    )
+]

@@ -7,10 +7,16 @@ so an odd count puts a particle on the origin; uniform density rho_init, mass rh
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
 
-from sphwarp.config import Config
-from sphwarp.core.particles import Particles, jitter
+import numpy as np
+from sphwarp.scenes.geometry import jitter
+
+from sphwarp.core.particles import Particles
+from sphwarp.schema import Builder, Key, positive
+
+if TYPE_CHECKING:
+    from sphwarp.config import Config
 
 
 def _axis(count: int, dp: float) -> np.ndarray:
@@ -28,3 +34,28 @@ def build(c: Config) -> Particles:
     return Particles(
         x=x, v=np.zeros_like(x), rho=np.full(n, c.rho_init), m=np.full(n, c.rho_init * c.dp**c.dim)
     )
+
+
+BUILDERS = [
+    Builder(
+        "lattice",
+        dim=2,
+        keys={
+            "rho_init": positive(0.95, "initial density"),
+            "nx": Key("int", 25, "particles along x", lo=1),
+            "ny": Key("int", 25, "particles along y", lo=1),
+        },
+        build=build,
+        doc="a square lattice at rest (the dispersion analysis)",
+    ),
+    Builder(
+        "lattice_1d",
+        dim=1,
+        keys={
+            "rho_init": positive(0.95, "initial density"),
+            "nx": Key("int", 41, "particles along the chain", lo=1),
+        },
+        build=build,
+        doc="a chain at rest (the dispersion analysis)",
+    ),
+]

@@ -8,10 +8,16 @@ mass rho0 dp^2, zero stress.
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
 
-from sphwarp.config import Config
-from sphwarp.core.particles import Particles, jitter, lattice
+import numpy as np
+from sphwarp.scenes.geometry import jitter, lattice
+
+from sphwarp.core.particles import Particles
+from sphwarp.schema import Builder, ConfigError, nonneg, positive
+
+if TYPE_CHECKING:
+    from sphwarp.config import Config
 
 
 def ring(c: Config) -> np.ndarray:
@@ -34,3 +40,25 @@ def build(c: Config) -> Particles:
     body = np.repeat(np.arange(2), k)
     n = len(x)
     return Particles(x=x, v=v, rho=np.full(n, c.rho0), m=np.full(n, c.rho0 * c.dp**2), body=body)
+
+
+def _check(params: dict) -> None:
+    if not params["solid"]:
+        raise ConfigError("builder = 'rings' needs solid = true (the rings are elastic solids)")
+
+
+BUILDERS = [
+    Builder(
+        "rings",
+        dim=2,
+        keys={
+            "r_inner": positive(3.0, "inner radius of each ring"),
+            "r_outer": positive(4.0, "outer radius of each ring"),
+            "x_centre": positive(4.1, "ring centres at x = -x_centre and +x_centre"),
+            "speed": nonneg(0.059, "speed of each ring towards the other (along x)"),
+        },
+        build=build,
+        check=_check,
+        doc="two elastic rings colliding (paper section 4)",
+    )
+]

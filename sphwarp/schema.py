@@ -1,0 +1,163 @@
+"""The scene key schema: what a key accepts, the keys every scene takes, and what a scene
+declares (:class:`Builder`).
+
+The lowest layer of configuration: pure Python, importing nothing of sphwarp.  The built-in
+scenes (:mod:`sphwarp.scenes`) declare their own keys with it; :mod:`sphwarp.config` validates
+scene files against those declarations.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A scene or option is invalid; the message is one line meant for the user."""
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scene key: its type, default, one-line doc, range and unit."""
+
+    kind: str  # "float", "int", "bool", "str", "vector"
+    default: Any
+    doc: str
+    lo: float | None = None  # bound (inclusive unless strict)
+    strict: bool = False  # lo is exclusive
+    choices: tuple = ()
+    optional: bool = False  # may be absent/None
+    unit: str = ""  # "" where the scene's units apply (non-dimensional scenes: none)
+
+
+def positive(default, doc, optional=False, unit: str = "") -> Key:
+    """A float key > 0."""
+    return Key("float", default, doc, lo=0.0, strict=True, optional=optional, unit=unit)
+
+
+def nonneg(default, doc, unit: str = "") -> Key:
+    """A float key >= 0."""
+    return Key("float", default, doc, lo=0.0, unit=unit)
+
+
+# Keys every scene accepts; defaults are SPEC's values for the fluid problems.
+COMMON_KEYS: dict[str, Key] = {
+    "title": Key("str", "", "one-line description"),
+    "eos": Key("str", "tait", "equation of state: tait (2.2) or linear (4.1)", choices=("tait", "linear")),
+    "gamma": positive(7.0, "Tait exponent (2.2)"),
+    "c0": positive(1.0, "reference sound speed"),
+    "rho0": positive(1.0, "reference density"),
+    "alpha": nonneg(0.01, "artificial viscosity alpha"),
+    "beta": nonneg(0.02, "artificial viscosity beta"),
+    "visc_all_pairs": Key("bool", False, "apply Pi_ab to receding pairs too (section 4, expansion)"),
+    "eps": nonneg(0.2, "artificial pressure epsilon (2.8)"),
+    "n": positive(4.0, "exponent n of f_ab^n (2.6)"),
+    "pos_rule": Key("bool", False, "the 0.01 positive-pressure rule (2.9)"),
+    "xsph": Key("bool", False, "XSPH drift velocity (4.14)"),
+    "xsph_eps": nonneg(0.5, "XSPH factor (4.14)"),
+    "g": Key("vector", None, "body force per unit mass, one component per dimension", optional=True),
+    "dp": positive(None, "initial particle spacing"),
+    "h_over_dp": positive(1.3, "smoothing length h / dp"),
+    "h_mode": Key(
+        "str",
+        "fixed",
+        "smoothing length: fixed, or follow (h = h_over_dp x current mean spacing, docs/paper.md)",
+        choices=("fixed", "follow"),
+    ),
+    "dt": positive(None, "fixed time step", optional=True),
+    "cfl": positive(
+        None, "CFL number: dt = cfl h / (c_max + v_max + 1.2 (alpha c_max + 2 beta v_max))", optional=True
+    ),
+    "t_end": positive(1.0, "end time of `sphwarp run`"),
+    "seed": Key("int", 0, "random seed of the initial noise", lo=0),
+    "noise": nonneg(0.0, "initial random displacement, uniform in [-noise, noise] dp per axis"),
+    "integrator": Key(
+        "str",
+        "paper_pc",
+        "paper_pc (Appendix), midpoint or leapfrog predictor-corrector",
+        choices=("paper_pc", "midpoint", "leapfrog"),
+    ),
+    "neighbour_search": Key(
+        "str",
+        "verlet",
+        "verlet (list of radius 2.3h, rebuilt when needed; fast) or grid (hash-grid query per evaluation; "
+        "less memory)",
+        choices=("verlet", "grid"),
+    ),
+    "solid": Key("bool", False, "elastic solid: sigma = -P I + S, Jaumann rate (4.8), momentum (4.11)"),
+    "mu": nonneg(0.0, "shear modulus mu of the elastic solid (4.8)"),
+    "pc_evals": Key("int", 2, "paper_pc: 2 = F0 afresh at the corrected state, 1 = reuse", choices=(1, 2)),
+}
+
+
+@dataclass(frozen=True)
+class Builder:
+    """A scene builder: its name (a scene file's ``builder``), dimension, own keys beside the
+    common ones, the function that makes its particles from a validated config, and an optional
+    check of the resolved parameters (raising :class:`ConfigError`)."""
+
+    name: str
+    dim: int
+    keys: dict[str, Key]
+    build: Callable[[Any], Any]
+    check: Callable[[dict], None] | None = None
+    doc: str = ""
+
+
+def check_value(key: str, spec: Key, value: Any, dim: int) -> Any:
+    """``value`` checked against ``spec`` (an int given for a float becomes a float); ConfigError
+    with one line naming the key and what it accepts otherwise."""
+    accepted = describe(spec, dim)
+    if value is None and spec.optional:
+        return None
+    if spec.kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r}: expected {accepted}")
+        return value
+    if spec.kind == "str":
+        if not isinstance(value, str) or (spec.choices and value not in spec.choices):
+            raise ConfigError(f"{key} = {value!r}: expected {accepted}")
+        return value
+    if spec.kind == "vector":
+        if not isinstance(value, list) or len(value) != dim:
+            raise ConfigError(f"{key} = {value!r}: expected {accepted}")
+        return [number(key, v, "float", accepted) for v in value]
+    x = number(key, value, spec.kind, accepted)
+    if spec.choices and x not in spec.choices:
+        raise ConfigError(f"{key} = {value!r}: expected {accepted}")
+    if spec.lo is not None and (x < spec.lo or (spec.strict and x == spec.lo)):
+        raise ConfigError(f"{key} = {value!r}: expected {accepted}")
+    return x
+
+
+def number(key: str, value: Any, kind: str, accepted: str) -> int | float:
+    """A finite float, or an int (a whole float is accepted), else ConfigError."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{key} = {value!r}: expected {accepted}")
+    if kind == "int":
+        if isinstance(value, float):
+            if not value.is_integer():
+                raise ConfigError(f"{key} = {value!r}: expected {accepted}")
+            value = int(value)
+        return int(value)
+    if not math.isfinite(value):
+        raise ConfigError(f"{key} = {value!r}: expected {accepted}")
+    return float(value)
+
+
+def describe(spec: Key, dim: int) -> str:
+    """What a key accepts, in words (for the one-line errors)."""
+    if spec.kind == "bool":
+        return "true or false"
+    if spec.kind == "str":
+        return "one of " + ", ".join(spec.choices) if spec.choices else "a string"
+    if spec.kind == "vector":
+        return f"a list of {dim} finite numbers"
+    if spec.choices:
+        return "one of " + ", ".join(str(c) for c in spec.choices)
+    what = "an integer" if spec.kind == "int" else "a finite number"
+    if spec.lo is not None:
+        what += f" {'>' if spec.strict else '>='} {spec.lo:g}"
+    return what
