@@ -30,20 +30,19 @@ rho pi a b A^2 (a^2 + b^2) / 8, conserved as nothing else stores energy).
 
 from __future__ import annotations
 
-import csv
 import math
 import time
 from pathlib import Path
 
 import numpy as np
 
-from sphwarp.analysis import metrics
-from sphwarp.simulation import Simulation, SimulationError
+from sphwarp.experiments import runner
+from sphwarp.experiments.cases import disk_onset, expansion_run
+from sphwarp.experiments.output import pyplot, write_csv
 
 INTEGRATORS = ("paper_pc", "midpoint", "leapfrog")
 EXPANSION_DP = (0.2, 0.1, 0.05, 0.025, 0.0125, 0.00625)
 EXPANSION_DT_OVER_DP = (0.25, 0.1, 0.05)
-T_VEL = 2.26
 TARGET_ERR = 0.02
 TARGET_S = 1.0
 
@@ -90,48 +89,6 @@ def semi_axes(x: np.ndarray, m: np.ndarray) -> tuple[float, float]:
 
 
 # -- runs -------------------------------------------------------------------------------------------
-def _warm(scene: str, overrides: dict, device: str | None) -> None:
-    sim = Simulation.from_scene(scene, overrides, device=device)
-    sim.step(3)
-
-
-def expansion_run(
-    dp: float,
-    dt: float | None,
-    integrator: str,
-    device: str | None = None,
-    eps: float = 0.2,
-    overrides: dict | None = None,
-) -> dict:
-    """One timed expansion run to t = 2.26: wall seconds, velocity error (central 80 %), density error."""
-    ov = {"dp": dp, "integrator": integrator, "eps": eps, **({"dt": dt} if dt is not None else {})}
-    ov.update(overrides or {})
-    t0 = time.perf_counter()
-    sim = Simulation.from_scene("expansion_1d", ov, device=device)
-    row = {"case": "expansion", "dp": dp, "dt": dt, "integrator": integrator, "n": sim.n}
-    try:
-        sim.run(t_end=T_VEL)
-        x, v, rho = sim.positions(), sim.velocities(), sim.densities()
-        wall = time.perf_counter() - t0
-    except SimulationError:
-        return {
-            **row,
-            "seconds": time.perf_counter() - t0,
-            "steps": sim.step_count,
-            "verr80": math.nan,
-            "rho_err": math.nan,
-            "blowup": True,
-        }
-    c = sim.config
-    x0 = sim.initial.x.ravel()
-    ic = metrics.central_index(x0)
-    verr = metrics.expansion_velocity_error(
-        x, v, sim.t, metrics.central_mask(x0, c.half_width, 0.8), c.zeta0, c.half_width
-    )
-    rerr = abs(metrics.expansion_density_error(float(rho[ic]), sim.t, c.zeta0, c.rho0))
-    return {**row, "seconds": wall, "steps": sim.step_count, "verr80": verr, "rho_err": rerr, "blowup": False}
-
-
 def expansion_sweep(
     dps=EXPANSION_DP,
     factors=EXPANSION_DT_OVER_DP,
@@ -143,7 +100,7 @@ def expansion_sweep(
     """The expansion at every (dp, integrator, dt = factor dp); a finer dp only while the previous
     dp's slowest run took less than ``max_seconds``."""
     for integ in integrators:
-        _warm("expansion_1d", {"integrator": integ}, device)
+        runner.warm("expansion_1d", {"integrator": integ}, device)
     rows = []
     for dp in dps:
         slowest = 0.0
@@ -175,11 +132,10 @@ def drop_run(
     """One timed elliptical-drop run to the scene's t_end; semi-axis error against :func:`drop_ode`."""
     ov = {"dp": dp, "dt": dt, "integrator": integrator, **(overrides or {})}
     t0 = time.perf_counter()
-    sim = Simulation.from_scene("elliptical_drop", ov, device=device)
+    sim = runner.simulation("elliptical_drop", ov, device)
     a_init, b_init = semi_axes(sim.initial.x, sim.initial.m)
-    sim.run()
+    wall = runner.run(sim, started=t0).wall_s
     x = sim.positions()
-    wall = time.perf_counter() - t0
     c = sim.config
     ref = drop_ode(sim.t, c.radius, c.strain_rate)
     a_ex, b_ex = ref["a"][-1] / c.radius, ref["b"][-1] / c.radius
@@ -208,7 +164,7 @@ def drop_run(
 
 
 def drop_sweep(cells=(25, 50, 100), dt_factors=(0.2, 0.1), device=None, log=print) -> list[dict]:
-    _warm("elliptical_drop", {"dp": 0.02}, device)
+    runner.warm("elliptical_drop", {"dp": 0.02}, device)
     rows = []
     for nc in cells:
         dp = 0.2 / nc
@@ -224,58 +180,17 @@ def drop_sweep(cells=(25, 50, 100), dt_factors=(0.2, 0.1), device=None, log=prin
     return rows
 
 
-def clumping_onset(
-    overrides: dict,
-    device=None,
-    t_max: float = 2.08,
-    check_dt: float = 0.01,
-    scene: str = "disk",
-    threshold: float = 0.01,
-) -> dict:
-    """First t with f05 > threshold (None if not by t_max); blow-up reported, never raised."""
-    t0 = time.perf_counter()
-    sim = Simulation.from_scene(scene, overrides, device=device)
-    dp = sim.config.dp
-    out = {"n": sim.n, "onset": None, "blowup": False, "f05_end": 0.0}
-    while sim.t < t_max - 1e-9:
-        try:
-            sim.run(t_end=min(sim.t + check_dt, t_max))
-        except SimulationError as e:
-            out["blowup"] = True
-            out["blowup_t"] = sim.t
-            out["error"] = str(e).splitlines()[0][:120]
-            break
-        f05 = metrics.clumping(sim.positions(), dp)["f05"]
-        out["f05_end"] = f05
-        if f05 > threshold:
-            out["onset"] = round(sim.t, 4)
-            break
-    out["t_reached"] = sim.t
-    out["seconds"] = time.perf_counter() - t0
-    return out
-
-
 def onset_sweep(cells=(25, 50, 100), device=None, log=print) -> list[dict]:
     rows = []
     for nc in cells:
         dp = 0.2 / nc
-        r = clumping_onset({"eps": 0.0, "dp": dp, "dt": 0.2 * 1.3 * dp}, device)
+        r = disk_onset({"eps": 0.0, "dp": dp, "dt": 0.2 * 1.3 * dp}, device)
         rows.append({"case": "onset", "dp": dp, "cells": nc, **r})
         log(f"disk eps=0 2R/{nc:<4d} N={r['n']:<6d} onset t = {r['onset']}  ({r['seconds']:.1f} s)")
     return rows
 
 
 # -- output -----------------------------------------------------------------------------------------
-def write_csv(rows: list[dict], path: Path) -> None:
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
-
-
 def pareto(rows: list[dict], err_key: str) -> list[dict]:
     """Rows not beaten by another in both seconds and error, fastest first."""
     ok = sorted((r for r in rows if math.isfinite(r.get(err_key, math.nan))), key=lambda r: r["seconds"])
@@ -293,12 +208,8 @@ def fastest_within(rows: list[dict], err_key: str = "verr80", target: float = TA
 
 
 def plot_pareto(rows: list[dict], path: Path, err_keys, title: str, group=("integrator",)) -> bool:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = pyplot(optional=True)
+    if plt is None:
         return False
     fig, axes = plt.subplots(1, len(err_keys), figsize=(6 * len(err_keys), 4.5), squeeze=False)
     for ax, (key, label) in zip(axes[0], err_keys, strict=False):

@@ -10,6 +10,9 @@ from collections.abc import Callable
 
 from sphwarp.analysis import metrics
 from sphwarp.core.particles import FLUID
+from sphwarp.experiments import runner
+from sphwarp.experiments.cases import rings
+from sphwarp.experiments.output import cell, text_table
 from sphwarp.simulation import Simulation
 
 # (metric, description, reference from SPEC / the paper)
@@ -34,33 +37,11 @@ def _near(t: float, target: float, dt: float) -> bool:
     return abs(t - target) < 0.5 * dt
 
 
-def _writer(sim: Simulation, out: str | None):
-    """An HDF5 run file for the figures, or None."""
-    if out is None:
-        return None
-    from sphwarp.io import HDF5Writer
-
-    return HDF5Writer(out, sim, force=True)
-
-
-def _timed_run(sim: Simulation, record: Callable, progress: Callable | None, writer) -> float:
-    """Run to the scene's t_end calling ``record`` every step; close ``writer``; the wall seconds."""
-    import time
-
-    t0 = time.perf_counter()
-    try:
-        sim.run(every=1, callback=record, progress=progress)
-    finally:
-        if writer is not None:
-            writer.close()
-    return time.perf_counter() - t0
-
-
 def expansion(
     overrides: dict | None = None, device: str | None = None, progress: Callable | None = None
 ) -> dict:
     """Metrics of the 1D expansion (SPEC section 7) for one configuration."""
-    sim = Simulation.from_scene("expansion_1d", overrides, device=device)
+    sim = runner.simulation("expansion_1d", overrides, device)
     c = sim.config
     x0 = sim.initial.x.ravel().copy()
     ic = metrics.central_index(x0)
@@ -83,13 +64,13 @@ def expansion(
             if _near(s.t, tt, dt):
                 out[key] = metrics.spacing_adjacency(s.positions(), x0, L)
 
-    sim.run(t_end=max(c.t_end, 5.0), every=1, callback=record, progress=progress)
+    runner.run(sim, t_end=max(c.t_end, 5.0), observe=record, progress=progress)
     return out
 
 
 def disk(overrides: dict | None = None, device: str | None = None, progress: Callable | None = None) -> dict:
     """Clumping metrics of the negative-pressure disk (SPEC section 6), 1000 steps."""
-    sim = Simulation.from_scene("disk", overrides, device=device)
+    sim = runner.simulation("disk", overrides, device)
     c = sim.config
     out = {"eps": c.eps, "n": sim.n}
     dt = sim.stable_dt()
@@ -101,7 +82,7 @@ def disk(overrides: dict | None = None, device: str | None = None, progress: Cal
                 for k, val in m.items():
                     out[f"{k}_t{tt}"] = val
 
-    sim.run(steps=1000, every=1, callback=record, progress=progress)
+    runner.run(sim, steps=1000, observe=record, progress=progress)
     out["t_end"] = sim.t
     return out
 
@@ -133,121 +114,12 @@ RINGS_METRICS = [
 ]
 
 
-def rings(
-    overrides: dict | None = None,
-    device: str | None = None,
-    progress: Callable | None = None,
-    scene: str = "rings",
-    every_t: float = 0.5,
-    out: str | None = None,
-    frame_every_t: float = 1.0,
-) -> dict:
-    """Collision metrics of the rubber rings (SPEC section 8), recorded every ``every_t`` time units.
-
-    Times and lengths are reported in the paper's units (1 cm, 1 cm / c0) whatever the scene's.
-
-    ``out``: also write an HDF5 run file with a frame every ``frame_every_t`` (for the figures).
-    """
-
-    import numpy as np
-
-    from sphwarp.analysis import rings as rm
-
-    sim = Simulation.from_scene(scene, overrides, device=device)
-    c = sim.config
-    body = sim.body
-    m = sim.masses()
-    dt = sim.stable_dt()
-    every = max(1, int(round(every_t * c.r_outer / 4.0 / c.c0 / dt)))
-    lu = c.r_outer / 4.0  # the paper's length unit, 1 cm (outer radius 4 cm): 1 in `rings`, 0.01 m in SI
-    tu = lu / c.c0  # its time unit, 1 cm / c0
-    frames: list[dict] = []
-    writer = _writer(sim, out)
-    frame_every = max(1, int(round(frame_every_t * tu / dt)))
-
-    def record(s: Simulation) -> None:
-        if writer is not None and s.step_count % frame_every == 0:
-            writer.write(s)
-        if s.step_count % every and s.t < c.t_end - 0.5 * dt:
-            return
-        fm = rm.frame_metrics(s.positions(), s.velocities(), s.densities(), m, s.stresses(), body, c.dp,
-                              c.rho0, c.c0, c.mu)  # fmt: skip
-        fm["t"] = s.t
-        frames.append(fm)
-
-    wall = _timed_run(sim, record, progress, writer)
-    t = np.array([f["t"] for f in frames]) / tu
-    gap = np.array([f["gap"] for f in frames]) / c.dp
-    comd = np.array([f["com1"] - f["com0"] for f in frames])
-    res: dict = {"eps": c.eps, "n": sim.n, "t_end": float(t[-1]), "wall_s": wall}
-    res["ms_per_step"] = 1e3 * wall / max(sim.step_count, 1)
-    touching = np.nonzero(gap < 1.0)[0]
-    i_c = int(touching[0]) if len(touching) else None
-    res["t_contact"] = float(t[i_c]) if i_c is not None else None
-    i_m = int(np.argmin(comd))
-    res["t_max_compression"] = float(t[i_m])
-    # separation: the rings' pieces (not a stray particle) more than the kernel's reach 2h apart
-    gap_pieces = np.array([f["gap_pieces"] for f in frames]) / c.dp
-    sep = np.nonzero((gap_pieces > 2.0 * c.h_over_dp) & (np.arange(len(t)) > i_m))[0]
-    res["t_separation"] = float(t[sep[0]]) if len(sep) else None
-    for lk in rm.LINKS:
-        key = f"{lk:g}"
-        res[f"frag_max_{key}"] = max(max(f["frag0"][key], f["frag1"][key]) for f in frames)
-    res["frag_end_1.5"] = max(frames[-1]["frag0"]["1.5"], frames[-1]["frag1"]["1.5"])
-    pieces = np.array([max(f["pieces0"], f["pieces1"]) for f in frames])
-    res["pieces_max"] = int(pieces.max())
-    res["pieces_end"] = int(pieces[-1])
-    res["t_first_piece"] = float(t[np.argmax(pieces > 1)]) if pieces.max() > 1 else None
-    near = np.abs(t - t[i_m]) <= 10.0
-    res["frag_near_max_compression_1.5"] = max(
-        max(f["frag0"]["1.5"], f["frag1"]["1.5"]) for f, ok in zip(frames, near, strict=True) if ok
-    )
-    if i_c is not None:
-        for us in (500, 1000):
-            target = t[i_c] + us / rm.US_PER_UNIT
-            if target <= t[-1] + 1e-9:
-                j = int(np.argmin(np.abs(t - target)))
-                res[f"dx_{us}us"] = 0.5 * (frames[j]["dx0"] + frames[j]["dx1"]) / lu
-                res[f"dy_{us}us"] = 0.5 * (frames[j]["dy0"] + frames[j]["dy1"]) / lu
-    vcom = np.array([f["vcom0"] for f in frames]) / c.c0
-    res["vcom_min"] = float(vcom.min())
-    res["vcom_end"] = float(vcom[-1])
-    res["vcom_right_end"] = float(frames[-1]["vcom1"] / c.c0)
-    p = np.array([f["momentum"] for f in frames])
-    v0 = sim.initial.v
-    scale = float(np.sum(sim.initial.m * np.linalg.norm(v0, axis=1)))
-    res["momentum_err"] = float(np.abs(p - p[0]).max() / scale)
-    e = np.array([sum(f["energy"]) for f in frames])
-    res["energy_0"] = float(e[0])
-    res["energy_end"] = float(e[-1])
-    res["series"] = {
-        "t": t.tolist(),
-        "gap_dp": gap.tolist(),
-        "gap_pieces_dp": gap_pieces.tolist(),
-        "frag_1.5": [[f["frag0"]["1.5"], f["frag1"]["1.5"]] for f in frames],
-        "pieces": [[f["pieces0"], f["pieces1"]] for f in frames],
-        "vcom": [[f["vcom0"], f["vcom1"]] for f in frames],
-        "dx": [[f["dx0"], f["dx1"]] for f in frames],
-        "dy": [[f["dy0"], f["dy1"]] for f in frames],
-        "energy": [f["energy"] for f in frames],
-    }
-    return res
-
-
 def format_table(results: list[dict], rows_spec: list[tuple]) -> str:
     """A plain-text table: one row per metric, one column per run."""
     head = ["metric"] + [f"eps={r['eps']:g}" for r in results] + ["reference"]
-    rows = [head]
-    for key, desc, ref in rows_spec:
-        vals = []
-        for r in results:
-            v = r.get(key)
-            vals.append("-" if v is None else f"{v:.4g}")
-        rows.append([desc, *vals, ref])
-    widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
-    lines = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=False)) for row in rows]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
+    return text_table(
+        [head] + [[desc, *(cell(r.get(key)) for r in results), ref] for key, desc, ref in rows_spec]
+    )
 
 
 BOX_TANK_METRICS = [
@@ -292,12 +164,12 @@ def box_tank(
         from sphwarp.config import ConfigError
 
         raise ConfigError("check box_tank measures the box: box = false is for `sphwarp run` (still water)")
-    sim = Simulation.from_scene("box_tank", overrides, device=device)
+    sim = runner.simulation("box_tank", overrides, device)
     c = sim.config
     body = sim.body
     series: dict = {"t": [], "bottom": [], "x": [], "y": [], "angle": [], "crest_x": [], "crest_h": []}
     res: dict = {"eps": c.eps, "n": sim.n, "v_max": 0.0}
-    writer = _writer(sim, out)
+    writer = runner.writer(sim, out)
     next_t = [0.0]
 
     def record(s: Simulation) -> None:
@@ -318,7 +190,7 @@ def box_tank(
         if writer is not None:
             writer.write(s)
 
-    wall = _timed_run(sim, record, progress, writer)
+    wall = runner.run(sim, observe=record, progress=progress, out=writer).wall_s
     t = np.array(series["t"])
     res.update(steps=sim.step_count, wall_s=wall, ms_per_step=1e3 * wall / max(sim.step_count, 1))
     res["wall_s_per_sim_s"] = wall / max(sim.t, 1e-300)

@@ -5,7 +5,7 @@ the disk the clumping onset time (the first t with f05 > 0.01, checked every 0.0
 ``T_MAX`` = 2.08, twice the paper's 1000 steps, so that late onsets are seen) and the disorder
 onset (the first t at which a k = pi axis mode of the interior lattice exceeds 0.05 dp, with its
 polarisation: longitudinal or transverse, :func:`axis_modes`), and for the rings the
-fragments per ring (:func:`sphwarp.experiments.checks.rings`: connected components at a 1.5 dp link, "pieces"
+fragments per ring (:func:`sphwarp.experiments.cases.rings`: connected components at a 1.5 dp link, "pieces"
 of >= 10 particles).  Sweeps:
 
 - ``map``: disk onset over (eps, rho_init / rho0) at h = 1.3 dp, n = 4;
@@ -29,7 +29,6 @@ address, on a Dask cluster (``dask.distributed``, the optional ``dask`` extra) t
 
 from __future__ import annotations
 
-import json
 import math
 import multiprocessing as mp
 import time
@@ -37,14 +36,20 @@ from collections.abc import Callable, Iterable, Iterator
 from functools import lru_cache
 from pathlib import Path
 
-from sphwarp.experiments.accuracy import expansion_run, write_csv
+from sphwarp.experiments.cases import (
+    ERROR_WIDTH,
+    T_ONSET,
+    axis_modes,  # noqa: F401 - its old place: tools/stress_modes.py
+    disk_onset,
+    expansion_run,
+    rings,
+)
+from sphwarp.experiments.output import markdown_table, pyplot, write_csv, write_json
 
 SWEEPS = ("map", "h", "n", "cfl", "rings")
 T_PAPER = 1.04  # the paper's 1000 steps of the disk
-T_MAX = 2.08  # disk runs go on to here: late (transverse) onsets
+T_MAX = T_ONSET  # disk runs go on to here: late (transverse) onsets
 DISK_DP = 0.004  # the scene's 2R / 50
-F05_ONSET = 0.01  # clumping: more than 1 % of the particles with a neighbour closer than 0.5 dp
-MODE_ONSET = 0.05  # lattice disorder: an axis-mode amplitude above 0.05 dp (start-up level ~0.003)
 
 EPS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5)
 RHOS = (0.95, 0.96, 0.97, 0.98, 0.99)
@@ -73,55 +78,15 @@ class StressError(Exception):
 
 # -- one job ----------------------------------------------------------------------------------------
 def _rings_row(ov: dict) -> dict:
-    from sphwarp.experiments.checks import rings
-    from sphwarp.simulation import SimulationError
-
-    try:
-        r = rings(ov, device="cpu", every_t=1.0)
-    except SimulationError as e:
-        return {"blowup": True, "error": str(e).splitlines()[0][:160]}
+    r = rings(ov, device="cpu", every_t=1.0, catch=True)
+    if r.get("blowup"):
+        return {"blowup": True, "error": r["error"][:ERROR_WIDTH]}
     keys = ("n", "t_contact", "t_max_compression", "t_separation", "frag_max_1.5", "frag_end_1.5",
             "pieces_max", "pieces_end", "t_first_piece", "vcom_end", "t_end", "wall_s")  # fmt: skip
     out = {k: r.get(k) for k in keys}
     out["blowup"] = False
     out["broken"] = r["pieces_max"] > 1
     out["seconds"] = out.pop("wall_s")
-    return out
-
-
-def disk_run(overrides: dict, t_max: float = T_MAX, check_dt: float = 0.01) -> dict:
-    """The disk until f05 > F05_ONSET (``onset``) or t_max, checked every ``check_dt``; also the
-    first t at which an axis mode of the interior lattice (:func:`axis_modes`, initial radius
-    < R - 4 h) exceeds MODE_ONSET dp (``mode_onset``), which component (``mode``) and their ratio
-    ``trans_long`` then.  Blow-up is reported, never raised."""
-    import numpy as np
-
-    from sphwarp.analysis import metrics
-    from sphwarp.simulation import Simulation, SimulationError
-
-    sim = Simulation.from_scene("disk", overrides, device="cpu")
-    c = sim.config
-    x0 = sim.initial.x.copy()
-    inner = np.linalg.norm(x0, axis=1) < c.radius - 4.0 * c.h_over_dp * c.dp
-    out = {"n": sim.n, "onset": None, "mode_onset": None, "mode": None, "blowup": False, "f05_end": 0.0}
-    while sim.t < t_max - 1e-9:
-        try:
-            sim.run(t_end=min(sim.t + check_dt, t_max))
-        except SimulationError as e:
-            out.update(blowup=True, blowup_t=sim.t, error=str(e).splitlines()[0][:160])
-            break
-        x = sim.positions()
-        if out["mode_onset"] is None:
-            m = axis_modes(x[inner], x0[inner], c.dp)
-            if max(m.values()) > MODE_ONSET:
-                out["mode_onset"] = round(sim.t, 4)
-                out["mode"] = "longitudinal" if m["long"] >= m["trans"] else "transverse"
-                out["trans_long"] = m["trans"] / m["long"]
-        out["f05_end"] = metrics.clumping(x, c.dp)["f05"]
-        if out["f05_end"] > F05_ONSET:
-            out["onset"] = round(sim.t, 4)
-            break
-    out["t_reached"] = sim.t
     return out
 
 
@@ -135,7 +100,7 @@ def _job(job: dict) -> dict:
     t0 = time.perf_counter()
     try:
         if kind == "disk":
-            r = disk_run(ov, t_max=job.get("t_max", T_MAX))
+            r = disk_onset(ov, "cpu", t_max=job.get("t_max", T_MAX), modes=True)
         elif kind == "rings":
             r = _rings_row(ov)
         elif kind == "expansion":
@@ -290,33 +255,6 @@ def add_theory(rows: list[dict]) -> None:
         r["mode_lin"] = mode
 
 
-# -- which lattice mode grows -------------------------------------------------------------------
-def axis_modes(x, x0, dp: float) -> dict:
-    """Short-wavelength lattice modes along the axes, from the displacement u = (x - x0) / dp of a
-    lattice-initialised 2D set: the second differences u(i+1) - 2 u(i) + u(i-1) along each lattice
-    axis, split into the component along that axis ("long", a longitudinal k = pi mode) and across
-    it ("trans", transverse), RMS over both axes and the particles with both neighbours, divided
-    by 4: a mode of amplitude A (in dp) at k = pi / dp along one axis reads A / sqrt(2), the same
-    mode along both axes A; smooth motion (the disk's contraction) contributes O((dp / R)^2)."""
-    import numpy as np
-
-    x, x0 = np.asarray(x, dtype=np.float64), np.asarray(x0, dtype=np.float64)
-    ij = np.rint((x0 - x0.min(axis=0)) / dp).astype(np.int64)
-    grid = -np.ones(tuple(ij.max(axis=0) + 3), dtype=np.int64)
-    grid[ij[:, 0] + 1, ij[:, 1] + 1] = np.arange(len(x))
-    u = (x - x0) / dp
-    parts: dict[str, list] = {"long": [], "trans": []}
-    for axis in (0, 1):
-        e = np.eye(2, dtype=np.int64)[axis]
-        ip = grid[ij[:, 0] + 1 + e[0], ij[:, 1] + 1 + e[1]]
-        im = grid[ij[:, 0] + 1 - e[0], ij[:, 1] + 1 - e[1]]
-        ok = (ip >= 0) & (im >= 0)
-        d2 = u[ip[ok]] - 2.0 * u[ok] + u[im[ok]]
-        parts["long"].append(d2[:, axis])
-        parts["trans"].append(d2[:, 1 - axis])
-    return {k: float(np.sqrt(np.mean(np.concatenate(v) ** 2)) / 4.0) for k, v in parts.items()}
-
-
 # -- boundary table ------------------------------------------------------------------------------
 def _stable(r: dict, t: float) -> bool:
     """No blow-up and no clumping up to t (the run reached t)."""
@@ -379,35 +317,7 @@ def boundary_table(rows: list[dict], sweep: str) -> list[dict]:
     return out
 
 
-def _fmt(v) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, float):
-        return "inf" if math.isinf(v) else f"{v:.3g}"
-    return str(v)
-
-
-def markdown_table(lines: list[dict]) -> str:
-    if not lines:
-        return ""
-    head = list(lines[0])
-    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    rows += ["| " + " | ".join(_fmt(line[k]) for k in head) + " |" for line in lines]
-    return "\n".join(rows)
-
-
 # -- plots -------------------------------------------------------------------------------------------
-def _pyplot():
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return None
-    return plt
-
-
 def _curve_grid(sel: list[dict], key: str) -> list[float]:
     xs = sorted({r[key] for r in sel})
     lo, hi = xs[0], xs[-1]
@@ -490,7 +400,7 @@ def _rings_panel(ax, plt, rows: list[dict]) -> None:
 
 def plot_maps(rows: list[dict], path: Path, dpi: int = 110) -> bool:
     """All disk maps present in rows (and the rings panel) in one PNG; False without matplotlib."""
-    plt = _pyplot()
+    plt = pyplot(optional=True)
     if plt is None:
         return False
     panels = [s for s in ("map", "h", "n") if any(r["sweep"] == s and r["kind"] == "disk" for r in rows)]
@@ -577,7 +487,7 @@ def run(
     rows.sort(key=_sort_key)
     add_theory(rows)
     write_csv(rows, out / "stress.csv")
-    (out / "stress.json").write_text(json.dumps(rows, indent=1))
+    write_json(rows, out / "stress.json")
     report(rows, out, log)
     cpu = sum(r.get("seconds") or 0.0 for r in rows)
     log(f"{len(rows)} runs in {wall:.0f} s wall ({cpu:.0f} s summed over the runs); written to {out}/")
