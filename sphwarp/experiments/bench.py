@@ -12,8 +12,8 @@ Times are warm (kernels compiled, a few steps run first) and synchronised. A rig
 the best mean of ``repeat`` batches of calls at one state (no neighbour-list rebuild); a step is
 the best mean of batches of at least 25 steps, so the cell sort (every 25 steps) and the Verlet
 list rebuilds it forces are amortised in it. The same run can time the plain NumPy + cKDTree
-reference step (``tools/baseline/numpy_step.py``) and the start-up with a cold and a warm
-kernel cache, with the number of Warp modules compiled and loaded.
+reference step (:mod:`sphwarp.experiments.numpy_baseline`, needs scipy) and the start-up with a
+cold and a warm kernel cache, with the number of Warp modules compiled and loaded.
 """
 
 from __future__ import annotations
@@ -31,13 +31,15 @@ from pathlib import Path
 import warp as wp
 
 from sphwarp.core import integrators
-from sphwarp.simulation import Simulation
+from sphwarp.experiments import numpy_baseline as baseline
+from sphwarp.experiments import runner
+from sphwarp.experiments.output import pyplot
 
 CASES = ("disk", "rings")
 DEFAULT_CPU_SIZES = (2_500, 10_000, 40_000, 160_000, 640_000)
 DEFAULT_GPU_SIZES = (1_000_000, 2_000_000, 4_000_000)
 STEP_BATCH = 25  # steps per timed batch at least: one cell sort period
-BASELINE_SCRIPT = Path(__file__).resolve().parents[1] / "tools" / "baseline" / "numpy_step.py"
+SOURCE_ROOT = Path(__file__).resolve().parents[2]  # the folder that holds this sphwarp package
 # The issue's targets: (case, requested N, device kind, row key, scale to the unit, limit, unit).
 TARGETS = (
     ("disk", 160_000, "cpu", "ns_per_particle_step", 1e-3, 0.5, "us per particle-step"),
@@ -68,7 +70,7 @@ def case_overrides(case: str, n: int) -> dict:
     raise ValueError(f"unknown bench case {case!r} (expected one of {', '.join(CASES)})")
 
 
-def _timed(
+def timed(
     fn, device, min_time: float = 0.3, repeat: int = 3, min_calls: int = 1, max_time: float = 60.0
 ) -> float:
     """Best mean seconds per call over ``repeat`` batches of about ``min_time`` (and at least
@@ -91,10 +93,13 @@ def _timed(
     return best
 
 
+_timed = timed  # the old name, still imported by tools/
+
+
 def bench_size(n: int, device: str | None = None, repeat: int = 3, case: str = "disk") -> dict:
     """ms per right-hand side, ms per step and ns per particle-step of one case at about ``n``."""
     wall = time.perf_counter()
-    sim = Simulation.from_scene(case, case_overrides(case, n), device=device)
+    sim = runner.simulation(case, case_overrides(case, n), device)
     sim.step(3)
 
     def rhs():
@@ -103,9 +108,9 @@ def bench_size(n: int, device: str | None = None, repeat: int = 3, case: str = "
     def step():
         sim.step(1)
 
-    t_rhs = _timed(rhs, sim.device, repeat=repeat)
+    t_rhs = timed(rhs, sim.device, repeat=repeat)
     builds0, steps0 = sim.nlist.builds, sim.step_count
-    t_step = _timed(step, sim.device, repeat=repeat, min_calls=STEP_BATCH)
+    t_step = timed(step, sim.device, repeat=repeat, min_calls=STEP_BATCH)
     return {
         "case": case,
         "n_requested": n,
@@ -123,7 +128,11 @@ def bench_size(n: int, device: str | None = None, repeat: int = 3, case: str = "
 
 
 def loaded_modules() -> list[str]:
-    """Names of the Warp modules loaded (compiled or read from the kernel cache) in this process."""
+    """Names of the Warp modules loaded (compiled or read from the kernel cache) in this process.
+
+    Warp 1.19 has no public way to list its modules (``wp.get_module`` only looks one up by name),
+    so this reads its registry and each module's executables: the one use of Warp internals here.
+    """
     import warp._src.context as ctx
 
     return sorted(m.name for m in ctx.user_modules.values() if getattr(m, "execs", None))
@@ -144,8 +153,7 @@ _STARTUP = (
 
 def _child_env(**extra: str) -> dict:
     """The environment of a probe subprocess: this sphwarp first on its path, whatever the cwd."""
-    root = str(Path(__file__).resolve().parents[1])
-    path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
+    path = os.pathsep.join(p for p in (str(SOURCE_ROOT), os.environ.get("PYTHONPATH", "")) if p)
     return dict(os.environ, PYTHONPATH=path, **extra)
 
 
@@ -179,20 +187,13 @@ def startup_times(device: str | None = None, case: str = "disk") -> dict:
 
 
 def numpy_baseline(n: int, steps: int = 3) -> dict:
-    """Run ``tools/baseline/numpy_step.py`` (NumPy + scipy cKDTree, the disk case's step) at ``n``.
-
-    Returns its seconds and ns per particle-step, or ``{"skipped": reason}`` where the script or
-    scipy is missing. sphwarp itself never imports scipy.
-    """
-    if not BASELINE_SCRIPT.is_file():
-        return {"n_requested": n, "skipped": f"{BASELINE_SCRIPT} not found (installed without tools/)"}
-    cmd = [sys.executable, str(BASELINE_SCRIPT), "--n", str(n), "--steps", str(steps), "--numpy-only"]
-    r = subprocess.run(cmd, capture_output=True, text=True, env=_child_env(), check=False)
-    lines = r.stdout.strip().splitlines()
-    if r.returncode != 0 or not lines:
-        why = (r.stderr.strip().splitlines() or [f"exit code {r.returncode}"])[-1]
-        return {"n_requested": n, "skipped": why}
-    return {"n_requested": n, **json.loads(lines[-1])}
+    """The NumPy + scipy cKDTree step (:mod:`sphwarp.experiments.numpy_baseline`, the disk case) at
+    about ``n`` particles: its seconds and ns per particle-step, or ``{"skipped": reason}`` where
+    scipy is missing (sphwarp itself never needs scipy)."""
+    try:
+        return {"n_requested": n, **baseline.run(lattice_overrides(n), steps)}
+    except ImportError as e:
+        return {"n_requested": n, "skipped": str(e)}
 
 
 def baseline_ratio(base: dict, row: dict | None) -> dict:
@@ -241,7 +242,7 @@ def _git_commit() -> str | None:
     ``SPHWARP_GIT_COMMIT`` where it is set or the tree is no git checkout of its own (a copy)."""
     if os.environ.get("SPHWARP_GIT_COMMIT"):
         return os.environ["SPHWARP_GIT_COMMIT"]
-    root = Path(__file__).resolve().parents[1]
+    root = SOURCE_ROOT
 
     def git(*args: str) -> str:
         return subprocess.run(
@@ -274,22 +275,10 @@ def run_info(device: str) -> dict:
     }
 
 
-def require_matplotlib():
-    """matplotlib.pyplot on the Agg backend, or ImportError with the install hint."""
-    try:
-        import matplotlib
-    except ImportError:
-        raise ImportError("--plot needs matplotlib: pip install 'sphwarp[figures]'") from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_scaling(results: list[dict], path: str | Path) -> None:
     """Log-log ns per particle-step against N, one line per (case, device name), from one or more
     ``bench speed --json`` results."""
-    plt = require_matplotlib()
+    plt = pyplot("--plot")
     fig, ax = plt.subplots(figsize=(6.0, 4.2))
     markers = {"disk": "o", "rings": "s"}
     for res in results:

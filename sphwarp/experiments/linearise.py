@@ -1,7 +1,7 @@
-"""Direct linearisation of the real solver and a dynamic check of the dispersion relation (SPEC section 5).
+"""Direct linearisation of the solver and a dynamic check of the dispersion relation (docs/dispersion.md).
 
-:func:`solver_bloch_matrix` puts the project's own Warp kernels (``Simulation.evaluate``: the EOS pass
-and the fused pair loop, continuity (3.2) and momentum (2.1)+(2.4)) on a finite lattice centred on
+:func:`solver_bloch_matrix` puts the project's own Warp kernels (``Simulation.derivatives``: the EOS
+pass and the fused pair loop, continuity (3.2) and momentum (2.1)+(2.4)) on a finite lattice centred on
 the origin and measures the 2x2 matrix D(k) of omega^2 e = D e from the linear response of the
 particles near the origin to an imposed plane wave (3.4)-(3.6):
 
@@ -69,11 +69,10 @@ def lattice_simulation(p: Lattice, cells: int | None = None, device: str | None 
 
 
 def _evaluate(sim: Simulation, x, v, rho) -> tuple[np.ndarray, np.ndarray]:
-    """(dv/dt, d rho/dt) in original particle order, as float64."""
+    """(dv/dt, d rho/dt) at (x, v, rho) in original particle order, as float64."""
     sim.set_state(x=x, v=v, rho=rho)
-    b = sim.state
-    sim.evaluate(b.x, b.v, b.rho, b.F, b.D, b.W)
-    return sim._host(b.F)[:, : sim.dim].astype(np.float64), sim._host(b.D).astype(np.float64)
+    d = sim.derivatives()
+    return d["dvdt"], d["drhodt"]
 
 
 @dataclass

@@ -478,14 +478,14 @@ def _read_bench_json(path: str) -> dict:
 
 
 def _bench_speed(args) -> int:
-    from sphwarp.experiments import bench
+    from sphwarp.experiments import bench, output
     from sphwarp.simulation import default_device
 
     if args.baseline_n < 0:
         raise UsageError(f"--baseline-n must be >= 0, got {args.baseline_n}")
     if args.plot:
         try:
-            bench.require_matplotlib()
+            output.pyplot("--plot")
         except ImportError as e:
             raise UsageError(str(e)) from None
     earlier = [_read_bench_json(p) for p in args.plot_with]
@@ -544,9 +544,7 @@ def _bench_speed(args) -> int:
         print(f"target {t['target']}: {t['measured']:.3f} {'met' if t['met'] else 'NOT met'}")
     info["loadavg_end"] = list(os.getloadavg())
     if args.csv:
-        from sphwarp.experiments.accuracy import write_csv
-
-        write_csv(rows, Path(args.csv))
+        output.write_csv(rows, Path(args.csv))
     if args.plot:
         bench.plot_scaling([result, *earlier], args.plot)
         print(f"wrote {args.plot}")

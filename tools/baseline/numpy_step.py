@@ -1,67 +1,17 @@
-"""A plain NumPy + scipy cKDTree version of the solver's 2D fluid step: the reference the issue's
-peer figures quote ("NumPy + cKDTree ~5-6 us per particle-step at 160k"). sphwarp does not use it.
+"""The NumPy + scipy cKDTree reference step of `sphwarp bench` (sphwarp.experiments.numpy_baseline)
+on its own, for tools/peers/run_peers.py:
 
     python tools/baseline/numpy_step.py [--n 160000] [--steps 3] [--numpy-only]
 
-Same physics as the disk case of `sphwarp bench speed`: cubic spline h = 1.3 dp, Tait EOS,
-continuity, Monaghan viscosity (alpha = 0.01, beta = 0.02), artificial pressure (eps = 0.2,
-n = 4), the paper's predictor-corrector with two evaluations per step, on the same lattice (built
-by sphwarp's disk builder, no Warp kernel run).  Needs scipy (`pip install scipy`; not a
-dependency of sphwarp): without it, one line on stderr and exit code 3.  Prints one JSON line
-with the time per particle-step and, unless --numpy-only, the same figure for sphwarp's own step
-on the CPU (`sphwarp bench speed` runs it with --numpy-only and uses its own figure).
+Prints one JSON line with the time per particle-step and, unless --numpy-only, the same figure for
+sphwarp's own step on the CPU.  Without scipy: one line on stderr and exit code 3.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
-import time
-
-import numpy as np
-
-
-def rhs(x, v, rho, m, h, dp, eps=0.2, n=4.0, alpha=0.01, beta=0.02, c0=1.0, rho0=1.0, gamma=7.0):
-    from scipy.spatial import cKDTree
-
-    i, j = cKDTree(x).query_pairs(2.0 * h, output_type="ndarray").T
-    i, j = np.concatenate([i, j]), np.concatenate([j, i])  # both directions: gather form
-    norm = 10.0 / (7.0 * math.pi * h * h)
-    p = rho0 * c0**2 / gamma * ((rho / rho0) ** gamma - 1.0)
-    cs = c0 * (rho / rho0) ** (0.5 * (gamma - 1.0))
-    pr2 = p / rho**2
-    rab = x[i] - x[j]
-    r = np.linalg.norm(rab, axis=1)
-    q = r / h
-    w = norm * np.where(q < 1, 1 - 1.5 * q**2 + 0.75 * q**3, 0.25 * (2 - q) ** 3)
-    dw = norm / h * np.where(q < 1, -3 * q + 2.25 * q**2, -0.75 * (2 - q) ** 2)
-    grad = (dw / r)[:, None] * rab
-    vab = v[i] - v[j]
-    q1 = 1.0 / h
-    wdp = norm * (1 - 1.5 * (dp * q1) ** 2 + 0.75 * (dp * q1) ** 3)
-    ra = eps * np.maximum(-pr2, 0.0)
-    coef = pr2[i] + pr2[j] + (ra[i] + ra[j]) * (w / wdp) ** n
-    vr = np.sum(vab * rab, axis=1)
-    mu = h * vr / (r * r + 0.01 * h * h)
-    pi = (-alpha * 0.5 * (cs[i] + cs[j]) * mu + beta * mu * mu) / (0.5 * (rho[i] + rho[j]))
-    coef = coef + np.where(vr < 0, pi, 0.0)
-    nn = len(x)
-    fij = -(m[j] * coef)[:, None] * grad
-    acc = np.stack([np.bincount(i, weights=fij[:, k], minlength=nn) for k in range(x.shape[1])], axis=1)
-    drho = np.bincount(i, weights=m[j] * np.sum(vab * grad, axis=1), minlength=nn)
-    return acc, drho
-
-
-def step(x, v, rho, m, h, dp, dt):
-    """The paper's predictor-corrector (A4)-(A8), derivatives afresh each step (two evaluations)."""
-    f0, d0 = rhs(x, v, rho, m, h, dp)
-    xp = x + dt * v + 0.5 * dt * dt * f0
-    vp = v + dt * f0
-    rp = rho + dt * d0
-    f1, d1 = rhs(xp, vp, rp, m, h, dp)
-    return xp, vp + 0.5 * dt * (f1 - f0), rp + 0.5 * dt * (d1 - d0)
 
 
 def main() -> None:
@@ -70,36 +20,16 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3)
     ap.add_argument("--numpy-only", action="store_true", help="time the baseline alone")
     a = ap.parse_args()
-    try:
-        import scipy.spatial  # noqa: F401
-    except ImportError:
-        print("numpy_step.py needs scipy (pip install scipy)", file=sys.stderr)
-        sys.exit(3)
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING
-    from sphwarp.scenes import build
+    from sphwarp.experiments.bench import bench_size, numpy_baseline
 
-    from sphwarp.config import load_scene
-    from sphwarp.experiments.bench import bench_size, lattice_overrides
-
-    c = load_scene("disk", lattice_overrides(a.n))
-    p = build(c)
-    x = p.x.astype(np.float64)
-    v = np.zeros_like(x)
-    rho, m = p.rho.astype(np.float64), p.m.astype(np.float64)
-    h, dt = c.h, c.dt
-    x, v, rho = step(x, v, rho, m, h, c.dp, dt)  # warm-up
-    t0 = time.perf_counter()
-    for _ in range(a.steps):
-        x, v, rho = step(x, v, rho, m, h, c.dp, dt)
-    base = (time.perf_counter() - t0) / a.steps
-    out = {
-        "n": len(x),
-        "steps": a.steps,
-        "seconds_per_step": base,
-        "ns_per_particle_step": 1e9 * base / len(x),
-    }
+    out = numpy_baseline(a.n, a.steps)
+    if "skipped" in out:
+        print(out["skipped"], file=sys.stderr)
+        sys.exit(3)
+    del out["n_requested"]
     if not a.numpy_only:
         ours = bench_size(a.n, "cpu")
         out["sphwarp_ns_per_particle_step"] = ours["ns_per_particle_step"]
