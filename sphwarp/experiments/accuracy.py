@@ -2,7 +2,7 @@
 
 Cases
 -----
-- ``expansion``: the 1D expansion (paper section 4, SPEC section 7) at several dp, each integrator
+- ``expansion``: the 1D expansion (paper section 4) at several dp, each integrator
   and several dt; velocity error over the central 80 % at t = 2.26 and the central particle's
   density error at t = 2.26, against the exact solution (:mod:`sphwarp.analysis.metrics`).
 - ``drop``: Monaghan's elliptical drop (J.J. Monaghan, "Simulating free surface flows with SPH",

@@ -136,7 +136,7 @@ def rings(
     frame_every_t: float = 1.0,
     catch: bool = False,
 ) -> dict:
-    """Collision metrics of the rubber rings (SPEC section 8), recorded every ``every_t`` time units.
+    """Collision metrics of the rubber rings, recorded every ``every_t`` time units.
 
     Times and lengths are reported in the paper's units (1 cm, 1 cm / c0) whatever the scene's.
 

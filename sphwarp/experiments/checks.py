@@ -1,4 +1,4 @@
-"""`sphwarp check`: run a paper test case and measure it against the exact solution / SPEC.
+"""`sphwarp check`: run a paper test case and measure it against the exact solution or the paper.
 
 Each check runs the scene for eps = 0 and eps = 0.2 (the paper's pair) unless the caller fixes
 eps, and returns one dict of metrics per eps plus the reference value each is compared with.
@@ -6,6 +6,7 @@ eps, and returns one dict of metrics per eps plus the reference value each is co
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 
 from sphwarp.analysis import metrics
@@ -15,22 +16,32 @@ from sphwarp.experiments.cases import rings
 from sphwarp.experiments.output import cell, text_table
 from sphwarp.simulation import Simulation
 
-# (metric, description, reference from SPEC / the paper)
-EXPANSION_METRICS = [
-    ("verr80", "velocity error, central 80%, t = 2.26", "eps=0.2: within 2% (Fig 9); ref <= 0.1%"),
-    ("verr90", "velocity error, central 90%, t = 2.26", "eps=0.2: ref 2-2.6%"),
-    ("rho_err_max", "max |central density error|, t <= 5", "eps=0.2: ~2%; eps=0: > 10%"),
-    ("t_rho_10pct", "first t with |density error| > 10%", "eps=0: 3.8-4.4 (paper ~4)"),
-    ("adj_t4", "spacing metric adj at t = 4", "1 = even spacing"),
-    ("adj_t5", "spacing metric adj at t = 5", "near 0 = pairing"),
-]
-DISK_METRICS = [
-    ("f05_t0.26", "f05 at t = 0.26", "eps=0.2: 0"),
-    ("f05_t0.52", "f05 at t = 0.52", "eps=0: ~0.17 (NumPy ref)"),
-    ("f05_t1.04", "f05 at t = 1.04", "eps=0: ~0.44; eps=0.2: 0"),
-    ("f07_t1.04", "f07 at t = 1.04", ""),
-    ("dmin_t1.04", "dmin / dp at t = 1.04", "eps=0.2: regular lattice"),
-]
+
+def metric_table(text: str) -> list[tuple[str, str, str]]:
+    """(metric, description, reference from the paper) rows from columns two or more spaces apart."""
+    rows = [re.split(r"\s{2,}", line.strip(), maxsplit=2) for line in text.strip().splitlines()]
+    return [(key, desc, ref[0] if ref else "") for key, desc, *ref in rows]
+
+
+EXPANSION_METRICS = metric_table(
+    """
+    verr80       velocity error, central 80%, t = 2.26  eps=0.2: within 2% (Fig 9); ref <= 0.1%
+    verr90       velocity error, central 90%, t = 2.26  eps=0.2: ref 2-2.6%
+    rho_err_max  max |central density error|, t <= 5    eps=0.2: ~2%; eps=0: > 10%
+    t_rho_10pct  first t with |density error| > 10%     eps=0: 3.8-4.4 (paper ~4)
+    adj_t4       spacing metric adj at t = 4            1 = even spacing
+    adj_t5       spacing metric adj at t = 5            near 0 = pairing
+    """
+)
+DISK_METRICS = metric_table(
+    """
+    f05_t0.26   f05 at t = 0.26        eps=0.2: 0
+    f05_t0.52   f05 at t = 0.52        eps=0: ~0.17 (NumPy ref)
+    f05_t1.04   f05 at t = 1.04        eps=0: ~0.44; eps=0.2: 0
+    f07_t1.04   f07 at t = 1.04
+    dmin_t1.04  dmin / dp at t = 1.04  eps=0.2: regular lattice
+    """
+)
 
 
 def _near(t: float, target: float, dt: float) -> bool:
@@ -40,7 +51,7 @@ def _near(t: float, target: float, dt: float) -> bool:
 def expansion(
     overrides: dict | None = None, device: str | None = None, progress: Callable | None = None
 ) -> dict:
-    """Metrics of the 1D expansion (SPEC section 7) for one configuration."""
+    """Metrics of the 1D expansion for one configuration."""
     sim = runner.simulation("expansion_1d", overrides, device)
     c = sim.config
     x0 = sim.initial.x.ravel().copy()
@@ -69,7 +80,7 @@ def expansion(
 
 
 def disk(overrides: dict | None = None, device: str | None = None, progress: Callable | None = None) -> dict:
-    """Clumping metrics of the negative-pressure disk (SPEC section 6), 1000 steps."""
+    """Clumping metrics of the negative-pressure disk, 1000 steps."""
     sim = runner.simulation("disk", overrides, device)
     c = sim.config
     out = {"eps": c.eps, "n": sim.n}
@@ -87,31 +98,33 @@ def disk(overrides: dict | None = None, device: str | None = None, progress: Cal
     return out
 
 
-RINGS_METRICS = [
-    ("n", "particles", ""),
-    ("t_contact", "first contact (gap < dp)", "free flight would close the 3 dp gap at t = 1.7"),
-    ("t_max_compression", "maximum compression (min CoM distance)", ""),
-    ("t_separation", "separation (pieces of the rings > 2h apart after max compression)", ""),
-    ("frag_max_1.5", "max fragments per ring (link 1.5 dp)", "eps=0: > 1 (Fig 12); eps=0.2: 1"),
-    ("frag_max_1.3", "max fragments per ring (link 1.3 dp)", ""),
-    ("frag_max_1.7", "max fragments per ring (link 1.7 dp)", ""),
-    ("frag_end_1.5", "fragments per ring at the end (1.5 dp)", "eps=0: fragments reattach"),
-    ("pieces_max", "max pieces (>= 10 particles) per ring", "eps=0: > 1; eps=0.2: 1"),
-    ("t_first_piece", "first time a ring is in > 1 piece", "eps=0: near max compression"),
-    ("pieces_end", "pieces per ring at the end", ""),
-    ("dx_500us", "horizontal diameter, 500 us after impact", "TODY: within 10%"),
-    ("dy_500us", "vertical diameter, 500 us after impact", "TODY: within error"),
-    ("dx_1000us", "horizontal diameter, 1000 us after impact", ""),
-    ("dy_1000us", "vertical diameter, 1000 us after impact", ""),
-    ("vcom_min", "min CoM x-velocity of the left ring", "< 0: reversed (initial +0.059)"),
-    ("vcom_end", "CoM x-velocity of the left ring at the end", ""),
-    ("momentum_err", "max |P(t) - P(0)| / sum m |v0|", "< 1e-6"),
-    ("energy_0", "total energy at t = 0", ""),
-    ("energy_end", "total energy at the end", "alpha = 1 dissipates"),
-    ("t_end", "end time", "> impact + 85"),
-    ("wall_s", "wall time (s)", ""),
-    ("ms_per_step", "wall time per step (ms)", ""),
-]
+RINGS_METRICS = metric_table(
+    """
+    n                  particles
+    t_contact          first contact (gap < dp)                free flight would close the 3 dp gap at t = 1.7
+    t_max_compression  maximum compression (min CoM distance)
+    t_separation       separation (pieces of the rings > 2h apart after max compression)
+    frag_max_1.5       max fragments per ring (link 1.5 dp)    eps=0: > 1 (Fig 12); eps=0.2: 1
+    frag_max_1.3       max fragments per ring (link 1.3 dp)
+    frag_max_1.7       max fragments per ring (link 1.7 dp)
+    frag_end_1.5       fragments per ring at the end (1.5 dp)  eps=0: fragments reattach
+    pieces_max         max pieces (>= 10 particles) per ring   eps=0: > 1; eps=0.2: 1
+    t_first_piece      first time a ring is in > 1 piece       eps=0: near max compression
+    pieces_end         pieces per ring at the end
+    dx_500us           horizontal diameter, 500 us after impact  TODY: within 10%
+    dy_500us           vertical diameter, 500 us after impact  TODY: within error
+    dx_1000us          horizontal diameter, 1000 us after impact
+    dy_1000us          vertical diameter, 1000 us after impact
+    vcom_min           min CoM x-velocity of the left ring     < 0: reversed (initial +0.059)
+    vcom_end           CoM x-velocity of the left ring at the end
+    momentum_err       max |P(t) - P(0)| / sum m |v0|          < 1e-6
+    energy_0           total energy at t = 0
+    energy_end         total energy at the end                 alpha = 1 dissipates
+    t_end              end time                                > impact + 85
+    wall_s             wall time (s)
+    ms_per_step        wall time per step (ms)
+    """
+)
 
 
 def format_table(results: list[dict], rows_spec: list[tuple]) -> str:
@@ -122,25 +135,27 @@ def format_table(results: list[dict], rows_spec: list[tuple]) -> str:
     )
 
 
-BOX_TANK_METRICS = [
-    ("bottom_t0", "box bottom height at t = 0 (m)", "paper: 0.2"),
-    ("bottom_t0.28", "box bottom height at t = 0.28 s (m)", "paper: 0.1"),
-    ("angle_t0.28", "box tilt at t = 0.28 s (rad)", ""),
-    ("descends", "box bottom falls monotonically until t = 0.28 s (1 = yes)", "1"),
-    ("crest_h_t0.28", "wave crest height ahead of the box, t = 0.28 s (m)", "> depth"),
-    ("crest_x_t0.28", "wave crest position, t = 0.28 s (m)", ""),
-    ("crest_h_max", "highest crest ahead of the box, t <= t_end (m)", ""),
-    ("v_max", "largest fluid speed (m/s)", "c0 / 10 or less"),
-    ("escaped", "fluid particles outside the tank at the end", "0"),
-    ("d_bottom_t0.28", "|bottom(eps) - bottom(eps=0)| / bottom(eps=0) at t = 0.28 s", "paper: ~1%"),
-    ("d_surface_med_t0.28", "median |surface(eps) - surface(eps=0)| / depth, t = 0.28 s", "paper: ~1%"),
-    ("d_surface_max_t0.28", "max |surface(eps) - surface(eps=0)| / depth, t = 0.28 s", "the plunging tip"),
-    ("n", "particles (fluid + wall + box)", ""),
-    ("steps", "time steps", ""),
-    ("wall_s", "wall time (s)", ""),
-    ("ms_per_step", "wall time per step (ms)", ""),
-    ("wall_s_per_sim_s", "wall time per simulated second (s)", ""),
-]
+BOX_TANK_METRICS = metric_table(
+    """
+    bottom_t0            box bottom height at t = 0 (m)                               paper: 0.2
+    bottom_t0.28         box bottom height at t = 0.28 s (m)                          paper: 0.1
+    angle_t0.28          box tilt at t = 0.28 s (rad)
+    descends             box bottom falls monotonically until t = 0.28 s (1 = yes)    1
+    crest_h_t0.28        wave crest height ahead of the box, t = 0.28 s (m)           > depth
+    crest_x_t0.28        wave crest position, t = 0.28 s (m)
+    crest_h_max          highest crest ahead of the box, t <= t_end (m)
+    v_max                largest fluid speed (m/s)                                    c0 / 10 or less
+    escaped              fluid particles outside the tank at the end                  0
+    d_bottom_t0.28       |bottom(eps) - bottom(eps=0)| / bottom(eps=0) at t = 0.28 s  paper: ~1%
+    d_surface_med_t0.28  median |surface(eps) - surface(eps=0)| / depth, t = 0.28 s   paper: ~1%
+    d_surface_max_t0.28  max |surface(eps) - surface(eps=0)| / depth, t = 0.28 s      the plunging tip
+    n                    particles (fluid + wall + box)
+    steps                time steps
+    wall_s               wall time (s)
+    ms_per_step          wall time per step (ms)
+    wall_s_per_sim_s     wall time per simulated second (s)
+    """
+)
 
 
 def box_tank(
@@ -150,7 +165,7 @@ def box_tank(
     out: str | None = None,
     frame_dt: float = 0.01,
 ) -> dict:
-    """The box falling into the tank (SPEC section 9): box trajectory, wave crest, free surface.
+    """The box falling into the tank: box trajectory, wave crest, free surface.
 
     Samples every ``frame_dt`` seconds of simulated time; ``out`` also writes an HDF5 run file
     with a frame at each sample (for the figures).
