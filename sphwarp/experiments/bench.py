@@ -30,14 +30,9 @@ from pathlib import Path
 
 import warp as wp
 
-<<<<<<< HEAD
-from sphwarp.simulation import Simulation
-=======
-from sphwarp.core import integrators
 from sphwarp.experiments import numpy_baseline as baseline
 from sphwarp.experiments import runner
 from sphwarp.experiments.output import pyplot
->>>>>>> h-exp
 
 CASES = ("disk", "rings")
 DEFAULT_CPU_SIZES = (2_500, 10_000, 40_000, 160_000, 640_000)
