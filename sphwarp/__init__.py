@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
 from sphwarp.config import ConfigError, load_scene
 from sphwarp.simulation import Simulation, SimulationError
+from sphwarp.version import __version__
 
 __all__ = ["Simulation", "SimulationError", "ConfigError", "load_scene", "__version__"]

@@ -25,7 +25,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from sphwarp import __version__
+from sphwarp.version import __version__
 
 FRAME_FIELDS = {"x": 2, "v": 2, "rho": 1, "p": 1}  # dataset -> number of non-frame axes
 

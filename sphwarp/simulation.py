@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 import warp as wp
 
-from sphwarp import checkpoint
+import sphwarp.checkpoint as checkpoint
 from sphwarp.config import Config, load_scene
 from sphwarp.core import integrators
 from sphwarp.core.evaluation import Physics, RightHandSide
