@@ -1,4 +1,4 @@
-"""Disk (2D, paper section 4, Figs 7-8; SPEC section 6) and its 3D counterpart, the sphere.
+"""Disk (2D, paper section 4, Figs 7-8; docs/paper.md) and its 3D counterpart, the sphere.
 
 Cell centres of a grid of spacing dp on [-R, R]^D, kept where r <= R (1976 particles for the
 paper's 50 x 50 disk), at rest with uniform density rho_init, mass rho_init dp^D.

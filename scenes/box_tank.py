@@ -1,4 +1,4 @@
-"""A weighted box falling into a tank of still water (paper section 5, Fig 14; SPEC section 9).
+"""A weighted box falling into a tank of still water (paper section 5, Fig 14; docs/paper.md).
 
 Geometry (a documented choice: Monaghan, Kos & Issa 2003 give the experiment's dimensions, which
 we could not obtain): a tank of inner length ``tank_length`` and wall height ``tank_height``, filled

@@ -1,4 +1,4 @@
-"""Extreme 1D expansion (paper section 4, Figs 9-11; SPEC section 7).
+"""Extreme 1D expansion (paper section 4, Figs 9-11; docs/paper.md).
 
 Particles uniform on [-L, L] at spacing dp (201 for L = 10, dp = 0.1), rho = rho0, v = zeta0 x.
 """

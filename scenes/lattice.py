@@ -1,5 +1,5 @@
 """Rectangular lattice at rest (2D) or a chain (1D), centred on the origin: the dispersion analysis
-(paper section 3; SPEC section 5) linearises the solver on it (:mod:`sphwarp.experiments.linearise`).
+(paper section 3; docs/dispersion.md) linearises the solver on it (:mod:`sphwarp.experiments.linearise`).
 
 nx x ny particles (nx in 1D) at spacing dp, particle (i, j) at ((i - (nx-1)/2) dp, (j - (ny-1)/2) dp),
 so an odd count puts a particle on the origin; uniform density rho_init, mass rho_init dp^D.

@@ -1,4 +1,4 @@
-"""Two colliding rubber rings (paper section 4, Figs 12-13; SPEC section 8).
+"""Two colliding rubber rings (paper section 4, Figs 12-13; docs/paper.md).
 
 Cell centres of a Cartesian grid of spacing dp kept where r_inner <= |x - centre| <= r_outer (the
 roughened edges Swegle found least stable), one grid per ring, centred at x = -x_centre (body 0,

@@ -42,7 +42,7 @@ def nonneg(default, doc, unit: str = "") -> Key:
     return Key("float", default, doc, lo=0.0, unit=unit)
 
 
-# Keys every scene accepts; defaults are SPEC's values for the fluid problems.
+# Keys every scene accepts; defaults are the paper's values for the fluid problems (docs/paper.md).
 COMMON_KEYS: dict[str, Key] = {
     "title": Key("str", "", "one-line description"),
     "eos": Key("str", "tait", "equation of state: tait (2.2) or linear (4.1)", choices=("tait", "linear")),

@@ -1,4 +1,4 @@
-"""Equations of state (SPEC section 2).
+"""Equations of state (paper (2.2) and (4.1); docs/paper.md).
 
 Tait (2.2):    P = rho0 c0^2 / gamma * ((rho/rho0)^gamma - 1),  c_s^2 = c0^2 (rho/rho0)^(gamma-1)
 Linear (4.1):  P = c0^2 (rho - rho0),                          c_s = c0

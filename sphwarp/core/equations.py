@@ -1,4 +1,4 @@
-"""The paper's SPH terms, one device function per physical term (SPEC section 2).
+"""The paper's SPH terms, one device function per physical term (paper sections 2-4; docs/paper.md).
 
 Each function computes the contribution of one neighbour b to particle a.  The stepper never
 sees these: :mod:`sphwarp.core.passes` assembles the enabled ones into a single fused kernel.
@@ -88,13 +88,13 @@ def xsph_term(m_b: float, rho_a: float, rho_b: float, v_ab: wp.vec3, w: float):
     return (-m_b / (0.5 * (rho_a + rho_b)) * w) * v_ab
 
 
-# -- elastic solid (paper section 4, SPEC section 3) -------------------------------------------
+# -- elastic solid (paper section 4, (4.5)-(4.14)) -------------------------------------------
 # Tensors are mat33 in every dimension (unused rows/columns stay 0 in 1D/2D), like vec3 positions.
 
 
 @wp.func
 def velocity_gradient_term(m_b: float, rho_b: float, v_ab: wp.vec3, grad_w: wp.vec3):
-    """Neighbour b's share of the SPH velocity gradient (SPEC section 3, the standard form).
+    """Neighbour b's share of the SPH velocity gradient (paper section 4, the standard form).
 
     (dv^i/dx^j)_a = sum_b m_b/rho_b (v_b - v_a)^i dW_ab/dx_a^j.
     """

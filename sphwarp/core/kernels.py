@@ -1,4 +1,4 @@
-"""Cubic-spline smoothing kernel (SPEC section 1; Monaghan & Lattanzio 1985).
+"""Cubic-spline smoothing kernel (paper section 2; Monaghan & Lattanzio 1985; docs/paper.md).
 
     W(r, h) = sigma_D / h^D * w(q),  q = r / h, support 2h
     w(q) = 1 - 3/2 q^2 + 3/4 q^3     0 <= q < 1
@@ -31,7 +31,7 @@ def kernel_norm(dim: int, h: float) -> float:
 
 @wp.func
 def cubic_w(r: float, h: float, norm: float):
-    """Kernel value W(r, h); ``norm`` = sigma_D / h^D (SPEC section 1)."""
+    """Kernel value W(r, h); ``norm`` = sigma_D / h^D (paper section 2)."""
     q = r / h
     if q < 1.0:
         return norm * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
@@ -43,7 +43,7 @@ def cubic_w(r: float, h: float, norm: float):
 
 @wp.func
 def cubic_dwdr(r: float, h: float, norm: float):
-    """Radial derivative dW/dr; grad_a W_ab = dW/dr * r_ab / r (SPEC section 1)."""
+    """Radial derivative dW/dr; grad_a W_ab = dW/dr * r_ab / r (paper section 2)."""
     q = r / h
     if q < 1.0:
         return norm / h * (-3.0 * q + 2.25 * q * q)
@@ -83,7 +83,7 @@ def cubic_d2wdr2_np(r, h: float, dim: int):
     """NumPy second radial derivative d^2W/dr^2 of the cubic spline (continuous, kinks at q = 1, 2).
 
     w''(q) = -3 + 9/2 q on 0 <= q < 1 and 3/2 (2 - q) on 1 <= q < 2; used by the dispersion analysis
-    (SPEC section 5, (3.13)-(3.14)).
+    (paper section 3, (3.13)-(3.14)).
     """
     q = np.asarray(r, dtype=np.float64) / h
     d = np.where(q < 1.0, -3.0 + 4.5 * q, np.where(q < 2.0, 1.5 * (2.0 - q), 0.0))

@@ -1,4 +1,4 @@
-"""Rigid bodies made of boundary particles, coupled both ways to the fluid (SPEC section 9).
+"""Rigid bodies made of boundary particles, coupled both ways to the fluid (paper section 5; docs/paper.md).
 
 A body's particles interact with the fluid (and with the walls) like the dynamic boundary
 particles of the tank (:mod:`sphwarp.core.passes`): the pair loop gives each of them the acceleration
