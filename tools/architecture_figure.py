@@ -15,21 +15,20 @@ from matplotlib.patches import FancyArrowPatch, FancyBboxPatch  # noqa: E402
 
 # (name, what it holds), lowest layer last; a module imports only from its own layer or lower.
 LAYERS = [
-    ("sphwarp/ui/", "cli.py, argtypes, progress, viewer, render, dispersion_cli"),
-    ("sphwarp/experiments/", "check, accuracy, stress, bench, linearise: run simulations, return rows"),
-    (
-        "simulation.py   checkpoint.py   io.py   analysis/",
-        "orchestration; snapshot/restore; HDF5 + XDMF; analysis: arrays in, numbers out",
-    ),
-    ("scenes/  (sphwarp.scenes)", "built-in scenes: TOML files + builders, each with its keys"),
-    ("sphwarp/config.py", "scene file -> validated Config (pure Python); the key schema"),
+    ("sphwarp/ui/", "cli, argtypes, progress, viewer (display, live, replay), render, colors"),
+    ("sphwarp/experiments/", "check, accuracy, stress, bench, linearise: one runner, rows out"),
+    ("simulation.py   checkpoint.py   io.py", "orchestration only; snapshot/restore; HDF5 + XDMF, checkpoint files"),
+    ("sphwarp/analysis/", "arrays in, numbers out: metrics, dispersion relation, fields"),
+    ("sphwarp/config.py", "scene file + overrides -> validated Config"),
+    ("scenes/  (sphwarp.scenes)", "built-in scenes: TOML files + builders, each declaring its keys"),
+    ("sphwarp/schema.py", "the key schema: Key, Builder, ConfigError, common keys"),
     (
         "sphwarp/core/   (Warp + NumPy only)",
-        "kernels, eos, equations (the paper's terms), passes, neighbors,\n"
-        "integrators, particles, rigid, state, health, evaluation",
+        "kernels, eos, equations (the paper's terms), neighbors (pair_loop), passes,\n"
+        "evaluation, state, integrators, system, health, particles, rigid",
     ),
 ]
-COLOURS = ["#f2d7d5", "#fae5d3", "#fcf3cf", "#d5f5e3", "#d6eaf8", "#e8daef"]
+COLOURS = ["#f2d7d5", "#fae5d3", "#fcf3cf", "#e9f7ef", "#d5f5e3", "#d6eaf8", "#ebf5fb", "#e8daef"]
 
 FLOW = [
     "scene file\n(TOML, --set)",
@@ -42,21 +41,21 @@ FLOW = [
 
 
 def draw(out: str) -> None:
-    fig = plt.figure(figsize=(12, 8.2), dpi=110)
+    fig = plt.figure(figsize=(12, 10), dpi=110)
     ax = fig.add_axes([0, 0, 1, 1])
     ax.set_xlim(0, 12)
-    ax.set_ylim(0, 8.2)
+    ax.set_ylim(0, 10)
     ax.axis("off")
 
     ax.text(
         0.3,
-        7.85,
+        9.65,
         "Layers (lowest at the bottom): a module imports only from its own layer or lower",
         fontsize=13,
         weight="bold",
         va="center",
     )
-    top, height, gap = 7.45, 0.78, 0.12
+    top, height, gap = 9.25, 0.78, 0.12
     for i, ((name, what), colour) in enumerate(zip(LAYERS, COLOURS, strict=True)):
         y = top - (i + 1) * height - i * gap
         ax.add_patch(FancyBboxPatch((0.3, y), 7.4, height, boxstyle="round,pad=0.02", fc=colour, ec="#555"))
@@ -65,21 +64,22 @@ def draw(out: str) -> None:
         )
         ax.text(0.45, y + 0.28 if "\n" not in what else y + 0.25, what, fontsize=10, va="center")
     ax.add_patch(
-        FancyArrowPatch((8.0, 6.6), (8.0, 2.0), arrowstyle="-|>", mutation_scale=22, lw=2, color="#444")
+        FancyArrowPatch((8.0, 8.4), (8.0, 2.6), arrowstyle="-|>", mutation_scale=22, lw=2, color="#444")
     )
-    ax.text(8.15, 4.3, "imports\npoint\ndown", fontsize=10.5, va="center")
+    ax.text(8.15, 5.5, "imports\npoint\ndown", fontsize=10.5, va="center")
 
-    ax.text(9.0, 7.45, "Where new code goes", fontsize=12, weight="bold", va="center")
+    ax.text(9.0, 9.25, "Where new code goes", fontsize=12, weight="bold", va="center")
     rules = [
         "physical term: a @wp.func in\n  core/equations.py (paper's number),\n"
         "  compiled in by a Features flag\n  in core/passes.py",
-        "scene: a TOML + builder with\n  its keys in scenes/",
+        "scene: a TOML + builder module\n  in scenes/ declaring its keys",
+        "pass over neighbours: a kernel\n  in core/passes.py folding a\n  visit() over neighbors.pair_loop",
         "experiment: sphwarp/experiments/",
         "command: sphwarp/ui/cli.py",
         "tools/, tests/, examples/: outside\n  the package, import anything public",
         "rule enforced by\n  tests/unit/test_layers.py",
     ]
-    y = 7.05
+    y = 8.85
     for r in rules:
         ax.text(9.0, y, "• " + r, fontsize=9.8, va="top")
         y -= 0.21 * (r.count("\n") + 1) + 0.3
