@@ -17,7 +17,10 @@ from matplotlib.patches import FancyArrowPatch, FancyBboxPatch  # noqa: E402
 LAYERS = [
     ("sphwarp/ui/", "cli, argtypes, progress, viewer (display, live, replay), render, colors"),
     ("sphwarp/experiments/", "check, accuracy, stress, bench, linearise: one runner, rows out"),
-    ("simulation.py   checkpoint.py   io.py", "orchestration only; snapshot/restore; HDF5 + XDMF, checkpoint files"),
+    (
+        "simulation.py   checkpoint.py   io.py",
+        "orchestration only; snapshot/restore; HDF5 + XDMF, checkpoint files",
+    ),
     ("sphwarp/analysis/", "arrays in, numbers out: metrics, dispersion relation, fields"),
     ("sphwarp/config.py", "scene file + overrides -> validated Config"),
     ("scenes/  (sphwarp.scenes)", "built-in scenes: TOML files + builders, each declaring its keys"),
