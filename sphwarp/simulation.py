@@ -38,28 +38,20 @@ def default_device() -> str:
     return "cuda:0" if wp.is_cuda_available() else "cpu"
 
 
+# Config parameters the right-hand side takes under the same name.
+_PHYSICS_KEYS = ("eos", "rho0", "c0", "gamma", "alpha", "beta", "visc_all_pairs", "n", "pos_rule", "xsph")
+_PHYSICS_KEYS += ("xsph_eps", "solid", "mu", "h_over_dp")
+
+
 def physics_of(c: Config, boundary: bool) -> Physics:
     """The right-hand side's constants from a validated config."""
     return Physics(
         dim=c.dim,
-        eos=c.eos,
-        rho0=c.rho0,
-        c0=c.c0,
-        gamma=c.gamma,
-        alpha=c.alpha,
-        beta=c.beta,
-        visc_all_pairs=c.visc_all_pairs,
-        n=c.n,
-        pos_rule=c.pos_rule,
-        xsph=c.xsph,
-        xsph_eps=c.xsph_eps,
         g=tuple(c.g),
-        solid=c.solid,
-        mu=c.mu,
         verlet=c.neighbour_search == "verlet",
         boundary=boundary,
-        h_over_dp=c.h_over_dp,
         follow=c.h_mode == "follow",
+        **{k: c.params[k] for k in _PHYSICS_KEYS},
     )
 
 

@@ -195,12 +195,12 @@ class RightHandSide:
 
     def pair_passes(self, x, v, F, D, W, S=None, dS=None) -> None:
         """The stress pass (solids) and the pair pass, with the EOS pass already done at this state."""
-        f, prm, nb = self.features, self.params(), self.nlist.neighbours()
+        f, prm, nb = self.features, self.params(), self.nlist.neighbours(x, self.state.kind)
         if f.solid:
-            launch_solid(self.split, solid_stress_kernel(f), nb, self.state, x, v, S, dS, prm, self.phys.mu)
+            launch_solid(self.split, solid_stress_kernel(f), nb, self.state, v, S, dS, prm, self.phys.mu)
         out = Derivatives()
         out.dvdt, out.drhodt, out.dxsph = F, D, W
-        launch_pairs(self.split, f, nb, self.state, x, v, prm, self.rows, out)
+        launch_pairs(self.split, f, nb, self.state, v, prm, self.rows, out)
 
     # -- reductions ------------------------------------------------------------------------------------
     def max_signal(self) -> tuple[float, float]:

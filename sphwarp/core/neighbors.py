@@ -107,10 +107,12 @@ def list_index(a: int, j: int, n: int, capacity: int, col_major: int):
 
 @wp.struct
 class Neighbours:
-    """What a pair loop needs to find the neighbours of a particle (:func:`pair_loop`): the hash
-    grid (plain grid queries) or the Verlet list's rows (``counts``, ``nbrs``, their ``capacity``
-    and layout)."""
+    """What a pair loop needs to find the neighbours of a particle (:func:`pair_loop`): the
+    positions ``x`` and body codes ``kind`` of every slot, and the hash grid (plain grid queries)
+    or the Verlet list's rows (``counts``, ``nbrs``, their ``capacity`` and layout)."""
 
+    x: wp.array(dtype=wp.vec3)
+    kind: wp.array(dtype=int)
     grid: wp.uint64
     counts: wp.array(dtype=int)
     nbrs: wp.array(dtype=int)
@@ -126,21 +128,14 @@ def pair_loop(verlet: bool, boundary: bool, visit):
     running sums, ``ctx`` its inputs (any Warp structs the pass defines).  Neighbours come from the
     Verlet list (``verlet``: it holds no self-pair) or from a hash-grid query (which finds a itself,
     skipped).  With ``boundary``, two particles of one boundary body (a wall, or one rigid body)
-    never interact: ``kind`` holds each slot's body code (0 for fluid, which interacts with all).
+    never interact: ``nb.kind`` holds each slot's body code (0 for fluid, which interacts with all).
     """
 
     @wp.func
-    def loop(
-        nb: Neighbours,
-        a: int,
-        xa: wp.vec3,
-        x: wp.array(dtype=wp.vec3),
-        kind: wp.array(dtype=int),
-        h: float,
-        pa: Any,
-        acc: Any,
-        ctx: Any,
-    ):
+    def loop(nb: Neighbours, a: int, h: float, pa: Any, acc: Any, ctx: Any):
+        x = nb.x
+        kind = nb.kind
+        xa = x[a]
         support2 = 4.0 * h * h
         k_a = int(0)
         if wp.static(boundary):
@@ -216,9 +211,11 @@ class NeighborList:
     def invalidate(self) -> None:
         self.valid = False
 
-    def neighbours(self) -> Neighbours:
-        """The current list (or, before any build, the grid alone) as a pair loop reads it."""
+    def neighbours(self, x: wp.array, kind: wp.array) -> Neighbours:
+        """The current list (or, before any build, the grid alone) as a pair loop reads it, for
+        particles at ``x`` with body codes ``kind``."""
         nb = Neighbours()
+        nb.x, nb.kind = x, kind
         nb.grid = self.grid.id
         nb.counts = self.counts
         nb.nbrs = self.nbrs

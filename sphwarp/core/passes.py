@@ -300,8 +300,6 @@ def solid_stress_kernel(f: Features):
     def solid_stress(
         nb: Neighbours,
         offset: int,
-        x: wp.array(dtype=wp.vec3),
-        kind: wp.array(dtype=int),
         inp: SolidInputs,
         p: wp.array(dtype=float),
         s: wp.array(dtype=wp.mat33),
@@ -312,7 +310,7 @@ def solid_stress_kernel(f: Features):
         rart: wp.array(dtype=wp.mat33),
     ):
         a = offset + wp.tid()
-        grad_v = gradient(nb, a, x[a], x, kind, inp.h, inp.v[a], wp.mat33(0.0), inp)
+        grad_v = gradient(nb, a, inp.h, inp.v[a], wp.mat33(0.0), inp)
         rho_a = inp.aux[a][1]
         s_a = s[a]
         dsdt[a] = jaumann_stress_rate(s_a, grad_v, mu)
@@ -325,13 +323,11 @@ def solid_stress_kernel(f: Features):
     return solid_stress
 
 
-def launch_solid(
-    split: Split, kernel, nb: Neighbours, state, x, v, S, dS, prm: PairParams, mu: float
-) -> None:
-    """The stress pass at (x, v, S): dS/dt into ``dS``, sigma/rho^2 and R into ``state.sig``, ``rart``."""
+def launch_solid(split: Split, kernel, nb: Neighbours, state, v, S, dS, prm: PairParams, mu: float) -> None:
+    """The stress pass at (nb.x, v, S): dS/dt into ``dS``, sigma/rho^2 and R into ``state.sig``, ``rart``."""
     inp = SolidInputs()
     inp.v, inp.aux, inp.h, inp.norm = v, state.aux, prm.h, prm.norm
-    args = [x, state.kind, inp, state.p, S, float(mu), prm.eps, dS, state.sig, state.rart]
+    args = [inp, state.p, S, float(mu), prm.eps, dS, state.sig, state.rart]
 
     def launch(lo: int, hi: int, slot: int) -> None:
         wp.launch(kernel, hi - lo, inputs=[nb, lo, *args], device=split.device, block_dim=split.block_dim)
@@ -442,14 +438,7 @@ def fluid_rhs_kernel(f: Features):
     neighbour_sum = pair_loop(f.verlet, f.boundary, visit)
 
     @wp.kernel(module="unique", enable_backward=False)
-    def fluid_rhs(
-        nb: Neighbours,
-        offset: int,
-        x: wp.array(dtype=wp.vec3),
-        kind: wp.array(dtype=int),
-        inp: FluidInputs,
-        out: Derivatives,
-    ):
+    def fluid_rhs(nb: Neighbours, offset: int, inp: FluidInputs, out: Derivatives):
         a = offset + wp.tid()  # offset: this launch's share of the particles (CPU threads)
         aux_a = inp.aux[a]
         pa = FluidParticle()
@@ -467,7 +456,7 @@ def fluid_rhs_kernel(f: Features):
         s.acc = wp.vec3(0.0)
         s.drho = float(0.0)
         s.xs = wp.vec3(0.0)
-        s = neighbour_sum(nb, a, x[a], x, kind, inp.prm.h, pa, s, inp)
+        s = neighbour_sum(nb, a, inp.prm.h, pa, s, inp)
         if wp.static(f.half):
             rows = inp.rows
             rows.f[rows.slot, a] = rows.f[rows.slot, a] + s.acc
@@ -477,7 +466,7 @@ def fluid_rhs_kernel(f: Features):
         else:
             k_a = int(0)
             if wp.static(f.boundary):
-                k_a = kind[a]
+                k_a = nb.kind[a]
             finish(a, s.acc, s.drho, s.xs, k_a, inp.prm, out)
 
     _RHS_CACHE[f] = fluid_rhs
@@ -568,13 +557,12 @@ def launch_pairs(
     f: Features,
     nb: Neighbours,
     state,
-    x,
     v,
     prm: PairParams,
     rows: HalfListRows,
     out: Derivatives,
 ) -> None:
-    """The pair pass at (x, v) with the EOS pass's ``state.aux`` (and, for solids, the stress
+    """The pair pass at (nb.x, v) with the EOS pass's ``state.aux`` (and, for solids, the stress
     pass's ``state.sig``, ``state.rart``) into ``out``.
 
     With full lists (GPU) every particle's sum is computed by one thread in the same order; with
@@ -592,7 +580,7 @@ def launch_pairs(
         wp.launch(
             kernel,
             hi - lo,
-            inputs=[nb, lo, x, state.kind, inp, out],
+            inputs=[nb, lo, inp, out],
             device=split.device,
             block_dim=split.block_dim,
         )
