@@ -23,6 +23,7 @@ import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 import warp as wp
@@ -194,9 +195,8 @@ class Split:
 
 # -- 1. the EOS pass -------------------------------------------------------------------------------
 
-_EOS_CACHE: dict = {}
 
-
+@cache
 def eos_kernel(kind: str, boundary: bool = False):
     """Kernel filling P and the packed neighbour data aux = (m, rho, P/rho^2, c_s) per particle.
 
@@ -210,9 +210,6 @@ def eos_kernel(kind: str, boundary: bool = False):
     negative pressure would pull fluid onto the wall (the clamp of DualSPHysics' dynamic
     boundary; Crespo et al. 2007 describe the boundary itself).
     """
-    key = (kind, boundary)
-    if key in _EOS_CACHE:
-        return _EOS_CACHE[key]
     state, _ = eos_funcs(kind)
 
     @wp.kernel(module="unique", enable_backward=False)
@@ -241,7 +238,6 @@ def eos_kernel(kind: str, boundary: bool = False):
         p[i] = pi
         aux[i] = wp.vec4(m[i], r, pi / (r * r), ci)
 
-    _EOS_CACHE[key] = eos_pass
     return eos_pass
 
 
@@ -278,9 +274,6 @@ def velocity_gradient_share(
     return grad_v + velocity_gradient_term(aux_b[0], aux_b[1], va - inp.v[b], grad_w)
 
 
-_SOLID_CACHE: dict = {}
-
-
 def solid_stress_kernel(f: Features):
     """The elastic solid's first pass over neighbours (paper section 4), one kernel per feature set.
 
@@ -290,11 +283,13 @@ def solid_stress_kernel(f: Features):
     paper's rotation by theta; 3D: eigenframe).  Outputs ``dsdt``, ``sig`` = sigma_a / rho_a^2 and
     ``rart`` = R_a for the momentum pass (4.11).
     """
-    key = (f.verlet, f.boundary, f.dim, f.artificial_pressure)
-    if key in _SOLID_CACHE:
-        return _SOLID_CACHE[key]
-    art_stress = artificial_stress_2d if f.dim == 2 else artificial_stress_3d
-    gradient = pair_loop(f.verlet, f.boundary, velocity_gradient_share)
+    return _solid_stress_kernel(f.verlet, f.boundary, f.dim, f.artificial_pressure)
+
+
+@cache
+def _solid_stress_kernel(verlet: bool, boundary: bool, dim: int, artificial_stress: bool):
+    art_stress = artificial_stress_2d if dim == 2 else artificial_stress_3d
+    gradient = pair_loop(verlet, boundary, velocity_gradient_share)
 
     @wp.kernel(module="unique", enable_backward=False)
     def solid_stress(
@@ -316,10 +311,9 @@ def solid_stress_kernel(f: Features):
         dsdt[a] = jaumann_stress_rate(s_a, grad_v, mu)
         sigma = stress_tensor(p[a], s_a)
         sig[a] = sigma / (rho_a * rho_a)
-        if wp.static(f.artificial_pressure):
+        if wp.static(artificial_stress):
             rart[a] = art_stress(sigma, rho_a, eps)
 
-    _SOLID_CACHE[key] = solid_stress
     return solid_stress
 
 
@@ -337,10 +331,8 @@ def launch_solid(split: Split, kernel, nb: Neighbours, state, v, S, dS, prm: Pai
 
 # -- 3. the pair pass: momentum, continuity, XSPH ----------------------------------------------------
 
-_RHS_CACHE: dict = {}
-_FINISH_CACHE: dict = {}
 
-
+@cache
 def fluid_rhs_kernel(f: Features):
     """The fused pair pass for a feature set (cached per set).
 
@@ -364,8 +356,6 @@ def fluid_rhs_kernel(f: Features):
     evaluations.  Shares are summed into ``HalfRows``, one row per CPU thread (threads never write
     the same row), and :func:`finish_kernel` adds the rows up into dv/dt, d rho/dt and XSPH.
     """
-    if f in _RHS_CACHE:
-        return _RHS_CACHE[f]
     finish = finish_particle(f)
     f_n = tensile_factor_int(f.n_int) if f.n_int > 0 else tensile_factor
 
@@ -469,7 +459,6 @@ def fluid_rhs_kernel(f: Features):
                 k_a = nb.kind[a]
             finish(a, s.acc, s.drho, s.xs, k_a, inp.prm, out)
 
-    _RHS_CACHE[f] = fluid_rhs
     return fluid_rhs
 
 
@@ -495,10 +484,9 @@ def finish_particle(f: Features):
     return finish
 
 
+@cache
 def finish_kernel(f: Features):
     """Half lists: sum the per-thread rows of shares into dv/dt, d rho/dt and XSPH (then finish)."""
-    if f in _FINISH_CACHE:
-        return _FINISH_CACHE[f]
     finish = finish_particle(f)
 
     @wp.kernel(module="unique", enable_backward=False)
@@ -517,7 +505,6 @@ def finish_kernel(f: Features):
             k_a = kind[a]
         finish(a, acc, drho, xs, k_a, prm, out)
 
-    _FINISH_CACHE[f] = finish_parts
     return finish_parts
 
 
@@ -597,13 +584,10 @@ def launch_pairs(
 
 # -- reductions: the CFL rule's signal speeds, the expansion's extent ---------------------------------
 
-_SIGNAL_CACHE: dict = {}
 
-
+@cache
 def signal_kernel(kind: str):
     """Kernel for the CFL rule: out[0] = max c_s, out[1] = max |v| (atomic maxima)."""
-    if kind in _SIGNAL_CACHE:
-        return _SIGNAL_CACHE[kind]
     _, sound_speed = eos_funcs(kind)
 
     @wp.kernel(module="unique", enable_backward=False)
@@ -614,7 +598,6 @@ def signal_kernel(kind: str):
         wp.atomic_max(out, 0, sound_speed(rho[i], mat.rho0, mat.c0, mat.gamma))
         wp.atomic_max(out, 1, wp.length(v[i]))
 
-    _SIGNAL_CACHE[kind] = max_signal
     return max_signal
 
 
