@@ -146,6 +146,16 @@ class Simulation:
         return self.rhs.half_lists
 
     @property
+    def speculate(self) -> bool:
+        """Whether the pair passes are launched before the list check's answer (a GPU's default;
+        settable, e.g. to test on the CPU that it changes nothing)."""
+        return self.rhs.speculate
+
+    @speculate.setter
+    def speculate(self, on: bool) -> None:
+        self.rhs.speculate = bool(on)
+
+    @property
     def features(self) -> Features:
         return self.rhs.features
 
