@@ -209,3 +209,73 @@ def test_verlet_list_capacity_grows(device):
     assert nl.capacity > cap0
     d = np.linalg.norm(dense[:, None] - dense[None], axis=-1)
     assert nl.counts.numpy().tolist() == [int(np.sum((row < nl.radius) & (row > -1))) - 1 for row in d]
+
+
+# -- the simulation's Verlet list at the edge of its tolerance ---------------------------------------
+
+
+def _move(sim, moves: dict[int, np.ndarray]) -> None:
+    """Displace particles on the device behind the list's back (set_state would invalidate it)."""
+    perm = sim.state.perm.numpy()
+    raw = sim.state.x.numpy().copy()
+    for p, d in moves.items():
+        slot = int(np.flatnonzero(perm == p)[0])
+        raw[slot, : sim.dim] += np.asarray(d, dtype=np.float32)
+    sim.state.x.assign(raw)
+
+
+def _edge_of_list(device):
+    """Three particles in tension (rho = 0.95 rho0): 0 and 2 neighbours at 1 dp; 1 just outside the
+    list radius from 0 (so not in the list, and beyond the support)."""
+    from sphwarp import Simulation
+
+    sim = Simulation.from_scene("lattice", {"nx": 3, "ny": 1, "alpha": 0.0, "beta": 0.0}, device=device)
+    sim.derivatives()
+    support, radius = 2.0 * sim.h, sim.nlist.radius
+    assert radius > support
+    x = np.array([[0.0, 0.0], [radius * (1.0 + 1e-4), 0.0], [-1.0, 0.0]])
+    sim.set_state(x=x)
+    d0 = sim.derivatives()
+    assert np.abs(d0["dvdt"][1]).max() == 0.0  # 1 is out of reach
+    return sim, support, radius
+
+
+def test_list_tolerance_is_half_the_skin(device):
+    """Two particles closing in on each other by d each close their gap by 2 d: the list radius
+    covers the support while 2 d <= radius - support, so the tolerated d is (radius - support) / 2."""
+    sim, support, radius = _edge_of_list(device)
+    assert sim.nlist.tolerance2(support) == pytest.approx((0.5 * (radius - support)) ** 2, rel=1e-12)
+    assert sim.nlist.tolerance2(radius * 1.01) is None  # a support beyond the radius: rebuild
+
+
+def test_moves_within_the_tolerance_keep_the_list_and_the_physics(device):
+    """Particles 0 and 1 each moved 0.99 x the tolerance towards each other (their gap shrinks by
+    1.98 x): the list is kept, and the derivatives equal those of a freshly built list."""
+    sim, support, _ = _edge_of_list(device)
+    d = 0.99 * np.sqrt(sim.nlist.tolerance2(support))
+    builds = sim.nlist.builds
+    _move(sim, {0: [d, 0.0], 1: [-d, 0.0]})
+    kept = sim.derivatives()
+    assert sim.nlist.builds == builds and sim.nlist.valid
+    sim.set_state(x=sim.positions())  # the same positions, the list invalidated
+    fresh = sim.derivatives()
+    assert sim.nlist.builds == builds + 1
+    for k in ("dvdt", "drhodt"):
+        np.testing.assert_allclose(kept[k], fresh[k], rtol=0, atol=1e-6 * np.abs(fresh["dvdt"]).max())
+    assert np.abs(fresh["dvdt"][0]).max() > 0.0
+
+
+def test_a_move_beyond_the_tolerance_rebuilds(device):
+    """One particle moved 1.01 x the tolerance from where the list was built: rebuilt at once, and a
+    pair it brought into reach is in the new list."""
+    sim, support, radius = _edge_of_list(device)
+    tol = np.sqrt(sim.nlist.tolerance2(support))
+    builds = sim.nlist.builds
+    _move(sim, {1: [-1.01 * tol, 0.0]})
+    sim.derivatives()
+    assert sim.nlist.builds == builds + 1
+    # now 1 is within the support of 0 (moved into reach without a tolerance check would miss it)
+    _move(sim, {1: [-(radius - support), 0.0]})
+    d = sim.derivatives()
+    assert np.linalg.norm(sim.positions()[1] - sim.positions()[0]) < support
+    assert np.abs(d["dvdt"][1]).max() > 0.0

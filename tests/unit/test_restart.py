@@ -1,0 +1,56 @@
+"""Snapshots and checkpoint files carry the whole state, per-particle masses included: a run with
+random masses continued from a snapshot (in memory, or through a checkpoint file) is bit-identical
+to the uninterrupted run.  (The built-in scenes have uniform masses, which would hide a restore
+that forgot them.)"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sphwarp import Simulation
+from sphwarp.config import config_from_dict
+from sphwarp.io import read_checkpoint, write_checkpoint
+
+SCENE = "lattice"
+OVER = {"nx": 12, "ny": 12, "noise": 0.2, "seed": 4, "alpha": 0.1, "beta": 0.2, "xsph": True}
+STEPS = 30  # then 30 more: across the cell sorts of steps 25 and 50 and the list rebuilds
+
+
+def started(device) -> Simulation:
+    sim = Simulation.from_scene(SCENE, OVER, device=device)
+    rng = np.random.default_rng(9)
+    sim.set_state(m=sim.masses() * rng.uniform(0.5, 1.5, sim.n), v=0.05 * rng.standard_normal((sim.n, 2)))
+    return sim
+
+
+def same_state(a: Simulation, b: Simulation) -> None:
+    assert (a.step_count, a.t) == (b.step_count, b.t)
+    for get in ("positions", "velocities", "densities", "masses", "pressures"):
+        np.testing.assert_array_equal(getattr(a, get)(), getattr(b, get)(), err_msg=get)
+
+
+def test_snapshot_restore_with_random_masses(device):
+    straight = started(device)
+    straight.run(steps=2 * STEPS)
+    first = started(device)
+    first.run(steps=STEPS)
+    arrays, scalars = first.snapshot()
+    resumed = Simulation.from_scene(SCENE, OVER, device=device)
+    assert not np.array_equal(resumed.masses(), first.masses())
+    resumed.restore(arrays, scalars)
+    same_state(resumed, first)
+    resumed.run(steps=STEPS)
+    same_state(resumed, straight)
+
+
+def test_checkpoint_file_with_random_masses(tmp_path, device):
+    straight = started(device)
+    straight.run(steps=2 * STEPS)
+    first = started(device)
+    first.run(steps=STEPS)
+    cfg, units, arrays, scalars = read_checkpoint(write_checkpoint(tmp_path / "c.ckpt.h5", first))
+    resumed = Simulation(config_from_dict(cfg, units), device=device)
+    resumed.restore(arrays, scalars)
+    np.testing.assert_array_equal(resumed.masses(), first.masses())
+    resumed.run(steps=STEPS)
+    same_state(resumed, straight)
