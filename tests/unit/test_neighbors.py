@@ -10,10 +10,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import warp as wp
 
-from sphwarp.core.neighbors import _MAX_CELLS_PER_AXIS, grid_dims, nearest_distances, neighbor_lists
+from sphwarp.core.neighbors import NeighborList, grid_dims, nearest_distances, neighbor_lists
 
 BAND = 1e-5  # relative band around the radius where float32 rounding may decide either way
+
+
+def _vec3(points: np.ndarray, device) -> wp.array:
+    p = np.zeros((len(points), 3), dtype=np.float32)
+    p[:, : points.shape[1]] = points
+    return wp.array(p, dtype=wp.vec3, device=device)
 
 
 def _f32(points) -> np.ndarray:
@@ -98,7 +105,8 @@ def test_large_domain_aliasing(dim, device):
     radius = 1e-3 if dim == 1 else 1.0  # 1D: 2e6 cells needed, more than the 1D cap
     lo, hi = -1000.0, 1000.0
     dims = grid_dims(dim, [lo] * dim, [hi] * dim, radius)
-    assert dims[0] == _MAX_CELLS_PER_AXIS[dim], "the test must exercise the capped grid"
+    cap = grid_dims(dim, [0.0] * dim, [1e12] * dim, 1.0)[0]  # the most cells per axis
+    assert dims[0] == cap, "the test must exercise the capped grid"
     period = dims[0] * radius  # shifting by this lands in the same bucket
     centres = rng.uniform(-900.0, 900.0 - period if period < 1800 else 900.0, size=(12, dim))
     if period < 1800:
@@ -175,8 +183,6 @@ def _list_pairs(nl):
 @pytest.mark.parametrize("dim", [1, 2, 3])
 def test_verlet_list_stays_exact_as_points_move(dim, device):
     """NeighborList.ensure keeps every pair closer than the support, rebuilding only when needed."""
-    from sphwarp.core.neighbors import NeighborList, _as_vec3
-
     rng = np.random.default_rng(11 + dim)
     n = 400
     pts = rng.uniform(-3.0, 2.0, size=(n, dim))
@@ -184,7 +190,7 @@ def test_verlet_list_stays_exact_as_points_move(dim, device):
     nl = NeighborList(dim, pts.min(axis=0), pts.max(axis=0), support, n, device=device, skin=0.2)
     for step, scale in enumerate([0.0, 0.01, 0.02, 0.3, 0.001]):
         pts = pts + rng.uniform(-scale, scale, size=pts.shape) * support
-        nl.ensure(_as_vec3(pts, device), support)
+        nl.ensure(_vec3(pts, device), support)
         d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
         true = {(a, b) for a, b in zip(*np.nonzero(d < support * (1 - 1e-5)), strict=True) if a != b}
         got = _list_pairs(nl)
@@ -196,16 +202,14 @@ def test_verlet_list_stays_exact_as_points_move(dim, device):
 
 def test_verlet_list_capacity_grows(device):
     """A cluster denser than the first build's capacity enlarges the list instead of dropping pairs."""
-    from sphwarp.core.neighbors import NeighborList, _as_vec3
-
     rng = np.random.default_rng(3)
     sparse = rng.uniform(0, 10, size=(300, 2))
     nl = NeighborList(2, [0, 0], [10, 10], 0.5, 300, device=device)
-    nl.ensure(_as_vec3(sparse, device), 0.5)
+    nl.ensure(_vec3(sparse, device), 0.5)
     cap0 = nl.capacity
     dense = sparse.copy()
     dense[:200] = 5.0 + rng.uniform(-0.2, 0.2, size=(200, 2))
-    nl.ensure(_as_vec3(dense, device), 0.5)
+    nl.ensure(_vec3(dense, device), 0.5)
     assert nl.capacity > cap0
     d = np.linalg.norm(dense[:, None] - dense[None], axis=-1)
     assert nl.counts.numpy().tolist() == [int(np.sum((row < nl.radius) & (row > -1))) - 1 for row in d]

@@ -74,18 +74,15 @@ def test_galilean_invariance(make_sim):
     """A uniform velocity (v_ab = 0 for every pair) leaves d rho/dt = 0 (3.2) and the accelerations
     exactly as at rest (viscosity sees only v_ab)."""
     sim = make_sim("disk", {"noise": 0.3, "seed": 3})
-    v = np.zeros((sim.n, 3), dtype=np.float32)
+    v = np.zeros((sim.n, 2))
     v[:, 0], v[:, 1] = 0.3, -0.2  # Galilean boost: v_ab = 0 for every pair
-    sim.state.v.assign(v)
-    sim.derivatives_valid = False
-    b = sim.state
-    sim.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0)
-    assert np.abs(b.D0.numpy()).max() == 0.0
-    f_boost = b.F0.numpy().copy()
-    sim.state.v.zero_()
-    sim.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0)
-    np.testing.assert_array_equal(f_boost, b.F0.numpy())
-    assert np.abs(f_boost).max() > 0.0
+    sim.set_state(v=v)
+    boosted = sim.derivatives()
+    assert np.abs(boosted["drhodt"]).max() == 0.0
+    sim.set_state(v=np.zeros((sim.n, 2)))
+    at_rest = sim.derivatives()
+    np.testing.assert_array_equal(boosted["dvdt"], at_rest["dvdt"])
+    assert np.abs(boosted["dvdt"]).max() > 0.0
 
 
 def _state(sim):
@@ -121,10 +118,7 @@ def test_simulations_do_not_interfere(make_sim):
 
 
 def _initial_rhs(make_sim, overrides):
-    sim = make_sim("disk", {"noise": 0.3, "seed": 3, **overrides})
-    b = sim.state
-    sim.evaluate(b.x, b.v, b.rho, b.F0, b.D0, b.W0)
-    return b.F0.numpy()[:, :2].astype(np.float64)  # no step taken: arrays still in particle order
+    return make_sim("disk", {"noise": 0.3, "seed": 3, **overrides}).derivatives()["dvdt"]
 
 
 def test_tensile_exponent_variants(make_sim):
@@ -232,7 +226,6 @@ def test_half_lists_match_full_lists(device, scene, overrides):
     """Each pair once (half list, b's share from a's by symmetry) = every pair from both sides:
     dv/dt, d rho/dt and XSPH agree to float32 round-off on a disordered state, with walls and a box."""
     from sphwarp import Simulation
-    from sphwarp.core import integrators
 
     sims = [Simulation.from_scene(scene, overrides, device=device, half_lists=h, threads=2) for h in (0, 1)]
     rng = np.random.default_rng(5)
@@ -241,9 +234,8 @@ def test_half_lists_match_full_lists(device, scene, overrides):
     out = []
     for sim in sims:
         sim.set_state(v=v, rho=rho)
-        integrators.evaluate(sim, start=True)
-        b = sim.state
-        out.append([sim._host(b.F0), sim._host(b.D0)] + ([sim._host(b.W0)] if sim.config.xsph else []))
+        d = sim.derivatives()
+        out.append([d["dvdt"], d["drhodt"]] + ([d["xsph"]] if sim.config.xsph else []))
     assert sims[1].nlist.half and not sims[0].nlist.half
     pairs = [int(sim.nlist.counts.numpy().sum()) for sim in sims]
     assert 2 * pairs[1] == pairs[0]  # each pair once

@@ -78,21 +78,26 @@ def test_linear_theory_columns():
 
 
 def test_boundary_table_from_rows():
-    assert stress._ranges([0.0, 0.1, 0.2, 0.3, 0.5], [False, True, True, False, True]) == "0.1-0.2, 0.5"
-    assert stress._ranges([0.0, 0.1], [False, False]) == "none"
     rows = []
-    for eps, onset in ((0.0, 0.3), (0.1, 1.5), (0.2, None), (0.3, 0.9)):
+    for eps, onset, mode in ((0.0, 0.3, "longitudinal"), (0.1, 1.5, "transverse"), (0.2, None, None),
+                             (0.3, 0.9, "longitudinal")):  # fmt: skip
         rows.append({"sweep": "h", "kind": "disk", "eps": eps, "h_over_dp": 1.3, "onset": onset,
-                     "blowup": False, "t_reached": onset or stress.T_MAX})  # fmt: skip
+                     "mode": mode, "blowup": False, "t_reached": onset or stress.T_MAX})  # fmt: skip
     rows.append({"sweep": "h", "kind": "disk", "eps": 0.4, "h_over_dp": 1.3, "blowup": True, "t_reached": 1})
+    rows.append({"sweep": "h", "kind": "disk", "eps": 0.5, "h_over_dp": 1.3, "onset": None, "blowup": False,
+                 "t_reached": stress.T_MAX})  # fmt: skip
     (line,) = stress.boundary_table(rows, "h")
-    assert line["stable_t1.04"] == "0.1-0.2"
-    assert line["stable_t2.08"] == "0.2"
+    assert line["stable_t1.04"] == "0.1-0.2, 0.5"  # runs of consecutive eps
+    assert line["stable_t2.08"] == "0.2, 0.5"
+    assert line["disorder L"] == "0, 0.3" and line["disorder T"] == "0.1"
+    assert line["no disorder by 2.08"] == "0.2, 0.5"
+    assert stress.boundary_table([{**r, "mode": None} for r in rows], "h")[0]["disorder L"] == "none"
     assert line["eps_crit longitudinal 0 deg"] == pytest.approx(0.150, abs=0.002)
     assert line["earliest onset, eps >= eps_crit l0"] == 0.9
     assert line["latest onset (eps)"] == "none by 2.08"
     assert line["stable eps, transverse 0 deg"] == "never"
-    rows[2]["onset"] = 1.9  # now every eps clumps: eps = 0.2 the latest
+    rows[2]["onset"] = rows[2]["t_reached"] = 1.9  # now every eps clumps: eps = 0.2 the latest
+    rows[5]["onset"] = rows[5]["t_reached"] = 1.2
     assert stress.boundary_table(rows, "h")[0]["latest onset (eps)"] == "1.90 (0.2)"
     assert "| h_over_dp |" in stress.markdown_table([line])
 
