@@ -38,6 +38,7 @@ def test_drop_scene_follows_ode_early(device, report):
     report["elliptical drop 2R/25 t=0.2 semi-axis error b"] = eb
     assert ref["b"][-1] / 0.1 > 1.2  # it has moved well away from the circle
     assert ea < 0.01 and eb < 0.01
+    assert ea < 0.006 and eb < 0.005  # bands: measured 0.00245 and 0.00169
 
 
 def test_expansion_error_falls_with_resolution(device, report):
@@ -49,6 +50,8 @@ def test_expansion_error_falls_with_resolution(device, report):
         report[f"accuracy expansion dp={dp} dt=0.005 verr80"] = r["verr80"]
     assert errs[0] > errs[1] > errs[2]
     assert math.isfinite(errs[2]) and errs[2] < 0.02
+    # bands: measured 0.00219, 0.000586, 7.77e-5 (second order in dp: 3.7x, 7.5x per halving)
+    assert errs[0] < 0.005 and errs[1] < 0.0015 and errs[2] < 2e-4
 
 
 def test_drop_error_and_noise_fall_with_resolution(device, report):
@@ -61,6 +64,7 @@ def test_drop_error_and_noise_fall_with_resolution(device, report):
         rows[nc] = r = accuracy.drop_run(dp, 0.2 * 1.3 * dp / 1.4, device)
         report[f"elliptical drop 2R/{nc} t=0.76 semi-axis error"] = r["err"]
         report[f"elliptical drop 2R/{nc} t=0.76 density std"] = r["rho_std"]
+    # measured: error 0.0616 -> 0.0307, density std 0.0210 -> 0.0154 (the limits are the bands)
     assert rows[50]["err"] < rows[25]["err"] and rows[50]["err"] < 0.032
     assert rows[50]["rho_std"] < rows[25]["rho_std"] < 0.025
 

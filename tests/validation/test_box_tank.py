@@ -27,7 +27,7 @@ def surface_level(sim: Simulation, x_from: float = 0.0, x_to: float | None = Non
     return float(np.mean(eta[sel]))
 
 
-def test_still_water_stays_at_rest():
+def test_still_water_stays_at_rest(report):
     """No box: after settling, speeds < 1% of sqrt(g d) and the surface within 1% of d, over 1 s."""
     sim = Simulation.from_scene("box_tank", {**COARSE, "box": False, "tank_length": 0.5}, device="cpu")
     d = sim.config.depth
@@ -40,8 +40,12 @@ def test_still_water_stays_at_rest():
         worst_level = max(worst_level, abs(surface_level(sim) - eta0) / d)
         if sim.t >= 0.2:  # settled: the start-up acoustic transient has passed
             worst_speed = max(worst_speed, float(np.linalg.norm(sim.velocities()[fluid], axis=1).max()))
+    report["box_tank still water max speed / sqrt(g d), t in [0.2, 1]"] = worst_speed / np.sqrt(G * d)
+    report["box_tank still water max |level - d| / d"] = worst_level
     assert worst_speed < 0.01 * np.sqrt(G * d)
     assert worst_level < 0.01
+    # bands: measured 5.4e-4 sqrt(g d) and 1.25e-4 d
+    assert worst_speed < 1.5e-3 * np.sqrt(G * d) and worst_level < 3e-4
     # the walls never moved
     wall = sim.body == WALL
     np.testing.assert_array_equal(sim.positions()[wall], sim.initial.x[wall].astype(np.float32))
@@ -66,7 +70,7 @@ def test_rigid_body_free_fall_in_vacuum():
     np.testing.assert_allclose(offsets[:, 0], 0.0, atol=2e-6)
 
 
-def test_floating_box_draught_is_archimedes():
+def test_floating_box_draught_is_archimedes(report):
     """A box of half the water's density rises to float with draught M / (rho0 w) within 10%."""
     ov = {
         **COARSE,
@@ -86,8 +90,12 @@ def test_floating_box_draught_is_archimedes():
         if sim.t > 0.5:  # after the first heave oscillations
             level = 0.5 * (surface_level(sim, 0.02, c.box_x - 0.03) + surface_level(sim, right + 0.03, 0.58))
             draughts.append(level - sim.rigid.bottom()[0])
-    assert abs(np.mean(draughts) - expected) < 0.1 * expected
+    err = abs(np.mean(draughts) - expected) / expected
+    report["box_tank floating draught rel. error"] = err
+    report["box_tank floating u_y^2 / (g draught)"] = sim.rigid.u[0, 1] ** 2 / (G * expected)
+    assert err < 0.1  # also a band: measured 0.051
     assert sim.rigid.u[0, 1] ** 2 < 0.1 * G * expected  # nearly at rest, not sinking or flying
+    assert sim.rigid.u[0, 1] ** 2 < 4e-4 * G * expected  # band: measured 1.37e-4
 
 
 @pytest.fixture(scope="module")
@@ -97,19 +105,26 @@ def box_runs():
     return runs
 
 
-def test_box_enters_water_and_raises_a_wave(box_runs):
+def test_box_enters_water_and_raises_a_wave(box_runs, report):
     for r in box_runs:
+        for k in ("crest_h_t0.28", "bottom_t0.28", "v_max"):
+            report[f"box_tank eps={r['eps']} {k}"] = r[k]
         assert abs(r["bottom_t0"] - 0.2) < 1e-12
         assert r["descends"] == 1  # monotonic descent while it enters the water
         assert r["crest_h_t0.28"] > r["depth"] + 0.02  # a wave stands ahead of the box
         assert r["escaped"] == 0  # no fluid particle passed through a wall or the floor
         assert r["bottom_t0.28"] < 0.15  # it is in the water (the surface is at 0.15)
         assert r["v_max"] < 0.2 * 20.0  # c0 >= 5 x the largest flow speed even at this resolution
+        # bands: measured crest 0.081 / 0.077 above the still water, bottom 0.0973 / 0.0997 (eps 0 / 0.2;
+        # the paper's figure: 0.1 m at t = 0.28 s)
+        assert r["crest_h_t0.28"] > r["depth"] + 0.04
+        assert abs(r["bottom_t0.28"] - 0.1) < 0.008
 
 
-def test_artificial_pressure_changes_box_run_little(box_runs):
+def test_artificial_pressure_changes_box_run_little(box_runs, report):
     """eps = 0 and 0.2: box heights at t = 0.28 s within 3% (the paper: ~1% apart)."""
-    assert box_runs[1]["d_bottom_t0.28"] < 0.03
+    report["box_tank eps=0.2 vs 0 bottom rel. difference t=0.28"] = box_runs[1]["d_bottom_t0.28"]
+    assert box_runs[1]["d_bottom_t0.28"] < 0.03  # measured 0.0254: the limit is the band
 
 
 def test_box_tank_output_and_restart(tmp_path):

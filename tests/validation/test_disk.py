@@ -60,10 +60,19 @@ def test_run_time(disk_run):
         assert rec["t"] == pytest.approx(step * DT, abs=1e-9)
 
 
+# Regression bands beside the paper's (Figs 7-8) qualitative limits, at 2-3 x the values measured on the
+# CPU (in the comments): they fix when eps = 0 clumps and how regular eps = 0.2 stays.
+
+
 def test_eps0_clumps(disk_run):
-    rec = disk_run(0.0)["records"][1000]
+    recs = disk_run(0.0)["records"]
+    rec = recs[1000]
     assert rec["f05"] >= 0.15
     assert rec["dmin"] <= 0.3
+    assert rec["f05"] >= 0.2 and rec["dmin"] <= 0.05  # bands: measured f05 0.416, dmin 0.0162
+    # onset between t = 0.26 and 0.52 (SPEC's NumPy reference: clumping from t ~ 0.3, f05 ~ 0.17 at 0.52)
+    assert recs[250]["f07"] == 0.0 and recs[250]["dmin"] >= 0.8  # measured 0 and 0.917
+    assert recs[500]["f05"] >= 0.07 and recs[500]["dmin"] <= 0.15  # measured 0.146 and 0.0557
 
 
 @pytest.mark.parametrize("step", [250, 500, 1000])
@@ -73,6 +82,11 @@ def test_eps02_no_clumping(disk_run, step):
     assert rec["f05"] <= 0.01
     assert rec["f07"] <= 0.05
     assert rec["dmin"] >= 0.4
+    # bands: measured f05 = 0 at every step; f07 = 0, 0, 0.0121; 1 - dmin = 0.094, 0.112 (0.448 at
+    # step 1000, where dmin >= 0.4 above is the band too)
+    assert rec["f05"] == 0.0
+    assert rec["f07"] <= {250: 0.0, 500: 0.0, 1000: 0.03}[step]
+    assert rec["dmin"] >= {250: 0.75, 500: 0.7, 1000: 0.4}[step]
 
 
 def test_eps02_stays_a_disk(disk_run):

@@ -73,20 +73,28 @@ def test_scene_setup(expansion_run):
     assert sim.t == pytest.approx(5.0, abs=1e-9)
 
 
+# Regression bands beside the paper's limits: 2-3 x the values measured on the CPU (in the comments),
+# tight enough that a change of the physics shows even where the paper's limit cannot see it.
+
+
 def test_eps02_velocity_at_t226(expansion_run):
     r = expansion_run(0.2)
-    assert r["vel80"] <= 0.01
+    assert r["vel80"] <= 0.01  # SPEC section 7: within 2 % of exact (0.1 % in the interior)
     assert r["vel90"] <= 0.05
+    assert r["vel80"] <= 0.0015  # band: measured 0.000585
+    assert r["vel90"] <= 0.045  # band: measured 0.0227
 
 
 def test_eps02_central_density(expansion_run):
     r = expansion_run(0.2)
     assert r["t"][-1] == pytest.approx(5.0, abs=1e-9)
-    assert np.abs(r["rho_err"]).max() <= 0.05
+    assert np.abs(r["rho_err"]).max() <= 0.05  # SPEC: within ~2 % to t = 5; also a band (measured 0.0209)
 
 
 def test_eps02_regular_spacing(expansion_run):
-    assert expansion_run(0.2)["adj"][4.0] >= 0.9
+    adj = expansion_run(0.2)["adj"]
+    assert adj[4.0] >= 0.9
+    assert 1.0 - adj[4.0] <= 0.04 and 1.0 - adj[5.0] <= 0.05  # bands: measured 1 - adj = 0.0148, 0.0208
 
 
 def test_eps0_density_departs(expansion_run):
@@ -94,10 +102,15 @@ def test_eps0_density_departs(expansion_run):
     t, err = r["t"], np.abs(r["rho_err"])
     assert err[t <= 3.0 + 1e-9].max() <= 0.05  # accurate early ...
     assert err[t < 5.0].max() >= 0.2  # ... then the tensile instability takes over
+    # bands: measured 0.0184 to t = 3 (as eps = 0.2: 0.0191) and 0.635 to t = 5
+    assert err[t <= 3.0 + 1e-9].max() <= 0.04 and err[t < 5.0].max() >= 0.3
 
 
 def test_eps0_pairs_up(expansion_run):
-    assert expansion_run(0.0)["adj"][5.0] <= 0.3
+    adj = expansion_run(0.0)["adj"]
+    assert adj[5.0] <= 0.3
+    # bands: measured adj = 0.918 at t = 3 (still regular), 0.0858 at t = 4, 0.00081 at t = 5
+    assert adj[3.0] >= 0.75 and adj[4.0] <= 0.25 and adj[5.0] <= 0.0025
 
 
 def test_h_follows_expansion(expansion_run, report):
@@ -123,10 +136,14 @@ INTEGRATORS = [("paper_pc", 2), ("paper_pc", 1), ("midpoint", 2), ("leapfrog", 2
 
 
 @pytest.mark.parametrize(("integrator", "pc_evals"), INTEGRATORS)
-def test_integrators_expansion(expansion_run, integrator, pc_evals):
+def test_integrators_expansion(expansion_run, report, integrator, pc_evals):
     r = expansion_run(0.2, integrator, pc_evals)
+    rho_err = float(np.abs(r["rho_err"][r["t"] <= 2.26 + 1e-9]).max())
+    report[f"expansion eps=0.2 {integrator} evals={pc_evals} max|rho_err| t<=2.26"] = rho_err
     assert r["vel80"] <= 0.01
-    assert np.abs(r["rho_err"][r["t"] <= 2.26 + 1e-9]).max() <= 0.05
+    assert rho_err <= 0.05
+    # bands: measured vel80 0.000583-0.000586 and max|rho_err| to t = 2.26 0.01726-0.01734 for all four
+    assert r["vel80"] <= 0.0015 and rho_err <= 0.04
 
 
 @pytest.mark.parametrize(("integrator", "pc_evals"), INTEGRATORS)
@@ -157,4 +174,4 @@ def test_integrator_order(make_sim, report, integrator, pc_evals):
     order = float(np.log2(d1 / d2))
     report[f"observed order, disk, {integrator} evals={pc_evals}"] = order
     assert d2 > 0.0
-    assert 1.8 <= order <= 2.3
+    assert 1.8 <= order <= 2.3  # measured 2.02-2.05 for all four

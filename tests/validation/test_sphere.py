@@ -45,7 +45,7 @@ def test_builder(make_sim):
     assert sim.config.dt == pytest.approx(0.2 * 1.3 * 0.01, rel=1e-12)
 
 
-def test_runs_stably(sphere):
+def test_runs_stably(sphere, report):
     sim = sphere["sim"]
     assert sim.step_count == STEPS and sim.t == pytest.approx(STEPS * 0.0026, abs=1e-12)
     x, v, rho = sim.positions(), sim.velocities(), sim.densities()
@@ -55,19 +55,28 @@ def test_runs_stably(sphere):
     assert abs(np.median(rho) / 0.98 - 1.0) <= 0.05
     assert np.abs(x - sphere["x0"]).max() <= 0.5 * sim.config.dp
     assert np.abs(x - sphere["x0"]).max() > 0.0
+    med = float(np.median(rho) / 0.98 - 1.0)
+    disp = float(np.abs(x - sphere["x0"]).max() / sim.config.dp)
+    report["sphere 50 steps median rho / rho_init - 1"] = med
+    report["sphere 50 steps max displacement / dp"] = disp
+    # band: measured 0.107 (the density's median, 0.0277, and extremes sit near their limits already)
+    assert disp <= 0.3
     assert np.linalg.norm(x, axis=1).max() <= 0.1
 
 
-def test_momentum(sphere):
+def test_momentum(sphere, report):
     sim = sphere["sim"]
     m = sim.masses().astype(np.float64)
     v = sim.velocities().astype(np.float64)
     scale = float((m * np.linalg.norm(v, axis=1)).sum())
     assert scale > 0.0
-    assert np.abs((m[:, None] * v).sum(axis=0)).max() <= 1e-6 * scale
+    err = float(np.abs((m[:, None] * v).sum(axis=0)).max() / scale)
+    report["sphere 50 steps momentum rel. error"] = err
+    assert err <= 1e-6
+    assert err <= 2e-8  # band: measured 6.8e-9
 
 
-def test_lattice_symmetry(sphere):
+def test_lattice_symmetry(sphere, report):
     """The ball and its lattice are symmetric under x -> -x, x <-> y and a 90 degree rotation about z;
     the solution must keep that symmetry (to float32 round-off)."""
     sim = sphere["sim"]
@@ -78,6 +87,14 @@ def test_lattice_symmetry(sphere):
     vmax = np.abs(v).max()
     for name, T in sphere["transforms"].items():
         j = sphere["perms"][name]
-        assert np.abs(x[j] - x @ T.T).max() <= 1e-3 * moved, name
-        assert np.abs(v[j] - v @ T.T).max() <= 1e-3 * vmax, name
-        assert np.abs(rho[j] - rho).max() <= 1e-5, name
+        ex = float(np.abs(x[j] - x @ T.T).max() / moved)
+        ev = float(np.abs(v[j] - v @ T.T).max() / vmax)
+        er = float(np.abs(rho[j] - rho).max())
+        report[f"sphere symmetry {name}: x error / max displacement"] = ex
+        report[f"sphere symmetry {name}: v error / max |v|"] = ev
+        report[f"sphere symmetry {name}: rho error"] = er
+        assert ex <= 1e-3, name
+        assert ev <= 1e-3, name
+        assert er <= 1e-5, name
+        # bands: measured 1.4e-5 (x), 1.5e-5-1.9e-5 (v), 6.0e-7-7.2e-7 (rho) for the three maps
+        assert ex <= 4e-5 and ev <= 5e-5 and er <= 2e-6, name

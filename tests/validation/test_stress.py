@@ -102,17 +102,22 @@ def test_boundary_table_from_rows():
     assert "| h_over_dp |" in stress.markdown_table([line])
 
 
-def test_jobs_in_process(local):
+def test_jobs_in_process(local, report):
     out, rows = local
+    for k, r in rows.items():
+        for name in ("onset", "mode_onset", "verr80", "t_reached"):
+            if isinstance(r.get(name), float):
+                report[f"stress job {k[0]} {k[1]} eps={k[2]} rho={k[3]} cfl={k[4]} {name}"] = r[name]
     clump = rows[("map", "disk", 0.0, 0.95, -1)]
     calm = rows[("map", "disk", 0.2, 0.95, -1)]
-    assert clump["onset"] is not None and clump["onset"] < 0.3 and not clump["blowup"]
+    assert clump["onset"] is not None and clump["onset"] < 0.3 and not clump["blowup"]  # measured 0.25
     assert clump["mode"] == "longitudinal" and clump["mode_onset"] <= clump["onset"]  # eps = 0: L mode
     assert calm["onset"] is None and calm["t_reached"] == pytest.approx(0.3)
     assert clump["particles"] == 1976 and "n" not in clump  # the exponent's key is not overwritten
     assert clump["eps_crit_l0"] == pytest.approx(0.150, abs=0.002) and clump["sigma_lin"] > 0
     ok = rows[("cfl", "expansion", -1, -1, 0.4)]
     assert ok["blowup"] is False and ok["verr80"] < 0.01
+    assert ok["verr80"] < 0.005  # band: measured 0.00219 (dp = 0.2, cfl = 0.4)
     assert rows[("cfl", "expansion", -1, -1, 60.0)]["blowup"] is True
     boom = rows[("cfl", "rings", 0.2, -1, 10.0)]
     assert boom["blowup"] is True and "blow-up" in boom["error"]
