@@ -128,19 +128,19 @@ def test_viewer_runs_without_browser(viewer_of, report, make_sim):
     bare_rate = 0.0
     for _ in range(2):
         t0 = time.perf_counter()
-        bare.step(300)
-        bare_rate = max(bare_rate, 300 / (time.perf_counter() - t0))
+        bare.step(100)
+        bare_rate = max(bare_rate, 100 / (time.perf_counter() - t0))
     v = viewer_of("disk", playing=False)
     rate = 0.0
     for _ in range(2):
         start = v.sim.step_count
-        v.pause_at_step = start + 320
+        v.pause_at_step = start + 120
         v.set_playing(True)
         wait_for(lambda start=start: v.sim.step_count >= start + 20, what="warm-up")
         s0, t0 = v.sim.step_count, time.perf_counter()
-        wait_for(lambda: not v.playing, timeout=60, what="300 steps")
+        wait_for(lambda: not v.playing, timeout=60, what="100 steps")
         rate = max(rate, (v.sim.step_count - s0) / (time.perf_counter() - t0))
-        assert v.sim.step_count == start + 320
+        assert v.sim.step_count == start + 120
     report["disk steps/s bare"] = bare_rate
     report["disk steps/s in viewer, no browser"] = rate
 
@@ -202,11 +202,16 @@ def test_pause_step_reset(browser, viewer_of):
     page.close()
 
 
+STEPS = 100  # the disk's physics over 1000 steps is tests/validation/test_disk.py's
+
+
 @needs_browser
-def test_eps_controls_change_simulation_and_physics(browser, viewer_of, report):
-    """Disk at rho_init = 0.98: with the term on (eps 0.2) f05 stays <= 0.01 to t = 1.04; turned off
-    from the browser it reaches f05 >= 0.15 by then."""
-    v = viewer_of("disk", {"eps": 0.2}, playing=False, pause_at_step=1000)
+def test_eps_controls_change_simulation_and_physics(browser, viewer_of, make_sim, report):
+    """The eps box, slider and checkbox set the running simulation's eps (the checkbox also the
+    kernel variant without the term), and the run that follows is, bit for bit, a plain run at that
+    eps; the f05 readout is the clumping of a state shown.  A noisy disk, so that f05 > 0."""
+    scene = {"eps": 0.2, "noise": 0.3}
+    v = viewer_of("disk", scene, playing=False, pause_at_step=STEPS)
     sim = v.sim
     page = open_page(browser, v.url)
     close_toast(page)
@@ -222,27 +227,34 @@ def test_eps_controls_change_simulation_and_physics(browser, viewer_of, report):
     wait_for(lambda: sim.eps == pytest.approx(0.2), what="eps back to 0.2")
     t0 = time.perf_counter()
     page.get_by_role("button", name="Play").click()
-    wait_for(lambda: sim.step_count >= 1000 and not v.playing, timeout=60, what="1000 steps, term on")
-    report["viewer disk steps/s (browser attached)"] = 1000 / (time.perf_counter() - t0)
-    assert sim.t == pytest.approx(1.04, abs=1e-6)
-    f05_on = clumping(sim.positions(), sim.config.dp)["f05"]
-    report["viewer disk eps=0.2 f05 t=1.04"] = f05_on
-    assert f05_on <= 0.01
-    wait_for(lambda: readout(page, "step") == "1000", what="step 1000 shown")
-    assert float(readout(page, "f05")) <= 0.01
+    wait_for(lambda: sim.step_count >= STEPS and not v.playing, timeout=60, what=f"{STEPS} steps, term on")
+    report["viewer disk steps/s (browser attached)"] = STEPS / (time.perf_counter() - t0)
+    assert sim.step_count == STEPS and sim.eps == 0.2
+    # plain runs at both eps, with the f05 of every step (the readout's f05 is that of a frame shown
+    # within the last second: some step of the run)
+    plain = {eps: make_sim("disk", {**scene, "eps": eps}) for eps in (0.2, 0.0)}
+    shown_f05 = {eps: set() for eps in plain}
+    for eps, p in plain.items():
+        p.run(steps=STEPS, every=1, callback=lambda s, eps=eps: shown_f05[eps].add(
+            f"{clumping(s.positions(), s.config.dp)['f05']:.4f}"))  # fmt: skip
+    x_on = sim.positions()
+    np.testing.assert_array_equal(x_on, plain[0.2].positions())
+    np.testing.assert_array_equal(sim.densities(), plain[0.2].densities())
+    wait_for(lambda: readout(page, "step") == str(STEPS), what=f"step {STEPS} shown")
+    wait_for(lambda: readout(page, "f05") in shown_f05[0.2], what="an f05 of the run in the readout")
 
     page.get_by_role("button", name="Reset").click()
     wait_for(lambda: sim.step_count == 0, what="reset")
     page.get_by_role("checkbox", name="artificial term").uncheck()
     wait_for(lambda: sim.eps == 0.0, what="term off in the simulation")
     assert not sim.features.artificial_pressure  # the kernel variant without the term
-    v.pause_at_step = 1000
+    v.pause_at_step = STEPS
     page.get_by_role("button", name="Play").click()
-    wait_for(lambda: sim.step_count >= 1000 and not v.playing, timeout=60, what="1000 steps, term off")
-    f05_off = clumping(sim.positions(), sim.config.dp)["f05"]
-    report["viewer disk eps=0 f05 t=1.04"] = f05_off
-    assert f05_off >= 0.15
-    wait_for(lambda: float(readout(page, "f05")) >= 0.15, what="clumping shown in the readout")
+    wait_for(lambda: sim.step_count >= STEPS and not v.playing, timeout=60, what=f"{STEPS} steps, term off")
+    x_off = sim.positions()
+    np.testing.assert_array_equal(x_off, plain[0.0].positions())
+    assert np.abs(x_off - x_on).max() > 1e-3 * sim.config.dp  # the term really changed the run
+    wait_for(lambda: readout(page, "f05") in shown_f05[0.0], what="an f05 of the eps = 0 run in the readout")
     # back on: the slider value is kept and applied again
     page.get_by_role("checkbox", name="artificial term").check()
     wait_for(lambda: sim.eps == pytest.approx(0.2), what="term on again")
