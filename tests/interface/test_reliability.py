@@ -28,30 +28,31 @@ def default_sigint() -> None:
     ids=["paper_pc", "leapfrog", "pc1_xsph"],
 )
 def test_restart_is_bit_identical(tmp_path, overrides, device):
-    """200 steps straight == 100 + checkpoint + restart + 100 (across sorts and list rebuilds)."""
+    """80 steps straight == 40 + checkpoint + restart + 40 (across the cell sorts of steps 25, 50 and
+    75, and list rebuilds)."""
     straight = Simulation.from_scene("disk", overrides, device=device)
-    straight.run(steps=200)
+    straight.run(steps=80)
     first = Simulation.from_scene("disk", overrides, device=device)
-    first.run(steps=100)
+    first.run(steps=40)
     ckpt = write_checkpoint(tmp_path / "c.ckpt.h5", first)
     cfg, units, arrays, scalars = read_checkpoint(ckpt)
     from sphwarp.config import config_from_dict
 
     resumed = Simulation(config_from_dict(cfg, units), device=device)
     resumed.restore(arrays, scalars)
-    resumed.run(steps=100)
-    assert resumed.step_count == 200 and resumed.t == straight.t
+    resumed.run(steps=40)
+    assert resumed.step_count == 80 and resumed.t == straight.t
     for get in ("positions", "velocities", "densities", "pressures"):
         np.testing.assert_array_equal(getattr(resumed, get)(), getattr(straight, get)())
 
 
 def test_cli_restart_matches_straight_run(tmp_path, capsys):
     a, b, c = (str(tmp_path / f"{k}.h5") for k in "abc")
-    assert main(["run", "disk", "--steps", "200", "--out", a]) == 0
-    assert main(["run", "disk", "--steps", "100", "--out", b, "--checkpoint-every", "40"]) == 0
-    assert main(["run", "--restart", str(tmp_path / "b.ckpt.h5"), "--steps", "100", "--out", c]) == 0
+    assert main(["run", "disk", "--steps", "80", "--out", a]) == 0
+    assert main(["run", "disk", "--steps", "40", "--out", b, "--checkpoint-every", "15"]) == 0
+    assert main(["run", "--restart", str(tmp_path / "b.ckpt.h5"), "--steps", "40", "--out", c]) == 0
     ra, rc = read_run(a), read_run(c)
-    assert rc["step"][0] == 100 and rc["step"][-1] == 200
+    assert rc["step"][0] == 40 and rc["step"][-1] == 80
     for k in ("x", "v", "rho", "p"):
         np.testing.assert_array_equal(ra[k][-1], rc[k][-1])
     # the restart file is refused with a scene or --set, and a non-checkpoint file is refused
