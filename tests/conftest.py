@@ -1,8 +1,9 @@
 """Shared fixtures: CPU device, quiet Warp, and the expensive scene runs done once per session.
 
-The paper's scenes (SPEC sections 6 and 7) take seconds each, so every run is made lazily the
-first time a test asks for it and cached for the rest of the session; the measured threshold
-metrics are collected in ``METRICS`` and printed in the terminal summary of every pytest run.
+The paper's scenes (section 4: the disk, Figs 7-8, and the expansion, Figs 9-11) take seconds
+each, so every run is made lazily the first time a test asks for it and cached for the rest of the
+session; the measured threshold metrics are collected in ``METRICS`` and printed in the terminal
+summary of every pytest run.
 """
 
 from __future__ import annotations
@@ -20,9 +21,9 @@ from sphwarp.analysis import metrics as met  # noqa: E402
 
 DEVICE = "cpu"  # the suite is device-independent in intent but must run on CI machines without GPUs
 
-# Disk (SPEC section 6): clumping metrics recorded at these steps (dt = 0.2 h / c0 = 0.00104).
+# Disk (Figs 7-8): clumping metrics recorded at these steps (dt = 0.2 h / c0 = 0.00104).
 DISK_STEPS = (250, 500, 1000)
-# Expansion (SPEC section 7): velocity errors at T_VEL, spacing metric adj at T_ADJ.
+# Expansion (Figs 9-11): velocity errors at T_VEL, spacing metric adj at T_ADJ.
 T_VEL = 2.26
 T_ADJ = (3.0, 4.0, 5.0)
 T_EXPANSION_END = 5.0

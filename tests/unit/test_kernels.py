@@ -1,4 +1,4 @@
-"""Cubic-spline kernel (SPEC section 1) and equations of state (SPEC section 2).
+"""Cubic-spline kernel (Monaghan & Lattanzio 1985) and equations of state (the paper's (2.2), (4.1)).
 
 Each property is checked on the device functions the solver uses (through tiny Warp kernels) and,
 where the package has them, on the NumPy twins.
@@ -194,7 +194,7 @@ def test_tensile_factor(device):
 
 
 def test_w0_over_wdp_2d(device):
-    """SPEC section 1 check values: W(0)/W(dp) = 4 at h = dp, 2.2 at h = 1.3 dp (2D)."""
+    """Check values of the 2D cubic spline: W(0)/W(dp) = 4 at h = dp, 2.2 at h = 1.3 dp."""
     dp = 0.004
     for h_over_dp, expected in ((1.0, 4.0), (1.3, 2.2)):
         h = h_over_dp * dp

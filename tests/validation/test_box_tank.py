@@ -1,4 +1,4 @@
-"""Walls, gravity and a rigid box coupled to the fluid (SPEC section 9, Fig 14), on the CPU.
+"""Walls, gravity and a rigid box coupled to the fluid (paper section 4, Fig 14), on the CPU.
 
 Coarse (dp = 0.01 m) versions of the scene keep these to about a minute and a half in all.
 """

@@ -1,4 +1,4 @@
-"""Negative-pressure disk (SPEC section 6; paper Figs 7-8): clumps with eps = 0, not with eps = 0.2.
+"""Negative-pressure disk (paper section 4, Figs 7-8): clumps with eps = 0, not with eps = 0.2.
 
 Scene defaults: 50 x 50 grid cells kept inside R = 0.1 (1976 particles), rho_init = 0.98 rho0,
 Tait gamma = 7, h = 1.3 dp, alpha = 0.01, beta = 0.02, n = 4, dt = 0.2 h / c0, 1000 steps.
@@ -70,7 +70,7 @@ def test_eps0_clumps(disk_run):
     assert rec["f05"] >= 0.15
     assert rec["dmin"] <= 0.3
     assert rec["f05"] >= 0.2 and rec["dmin"] <= 0.05  # bands: measured f05 0.416, dmin 0.0162
-    # onset between t = 0.26 and 0.52 (SPEC's NumPy reference: clumping from t ~ 0.3, f05 ~ 0.17 at 0.52)
+    # onset between t = 0.26 and 0.52 (an independent NumPy code: from t ~ 0.3, f05 ~ 0.17 at 0.52)
     assert recs[250]["f07"] == 0.0 and recs[250]["dmin"] >= 0.8  # measured 0 and 0.917
     assert recs[500]["f05"] >= 0.07 and recs[500]["dmin"] <= 0.15  # measured 0.146 and 0.0557
 

@@ -1,4 +1,4 @@
-"""Dispersion relation (paper section 3; SPEC section 5): the paper's numbers, the known discrepancy,
+"""Dispersion relation (paper section 3, (3.12)-(3.27)): the paper's numbers, the known discrepancy,
 the direct linearisation of the real solver, a dynamic check with the stepper, and the CLI."""
 
 from __future__ import annotations

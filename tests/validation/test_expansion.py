@@ -1,4 +1,4 @@
-"""Extreme 1D expansion (SPEC section 7; paper Figs 9-11) and the time integrators.
+"""Extreme 1D expansion (paper section 4, Figs 9-11) and the time integrators.
 
 Scene defaults: dp = 0.1, 201 particles on [-10, 10], v = x, linear EOS, alpha = 1 on all pairs,
 global h = 1.5 x the current mean spacing, noise 1e-3 dp (seed 1), dt = 0.01, to t = 5.
@@ -58,7 +58,7 @@ def test_metric_helpers():
 
 
 # ---------------------------------------------------------------------------------------------
-# SPEC section 7 thresholds
+# the paper's thresholds (Figs 9-11)
 
 
 def test_scene_setup(expansion_run):
@@ -79,7 +79,7 @@ def test_scene_setup(expansion_run):
 
 def test_eps02_velocity_at_t226(expansion_run):
     r = expansion_run(0.2)
-    assert r["vel80"] <= 0.01  # SPEC section 7: within 2 % of exact (0.1 % in the interior)
+    assert r["vel80"] <= 0.01  # Fig 9: within 2 % of exact (0.1 % in the interior)
     assert r["vel90"] <= 0.05
     assert r["vel80"] <= 0.0015  # band: measured 0.000585
     assert r["vel90"] <= 0.045  # band: measured 0.0227
@@ -88,7 +88,7 @@ def test_eps02_velocity_at_t226(expansion_run):
 def test_eps02_central_density(expansion_run):
     r = expansion_run(0.2)
     assert r["t"][-1] == pytest.approx(5.0, abs=1e-9)
-    assert np.abs(r["rho_err"]).max() <= 0.05  # SPEC: within ~2 % to t = 5; also a band (measured 0.0209)
+    assert np.abs(r["rho_err"]).max() <= 0.05  # Fig 11: close to exact to t = 5; a band too (measured 0.0209)
 
 
 def test_eps02_regular_spacing(expansion_run):

@@ -62,7 +62,7 @@ def test_sweeps_job_lists():
 
 
 def test_linear_theory_columns():
-    # SPEC section 5 / docs/dispersion.md: directional form, rho = 0.98, h = 1.3 dp, n = 4, along x
+    # docs/dispersion.md: directional form, rho = 0.98, h = 1.3 dp, n = 4, along x
     assert stress.critical(0.98, 1.3, 4.0, "longitudinal", 0.0) == pytest.approx(0.150, abs=0.002)
     assert math.isinf(stress.critical(0.98, 1.3, 4.0, "transverse", 0.0))  # no eps stabilises it
     lo, hi = stress.window(0.98, 1.1, 4.0, "transverse", 0.0)  # at h = 1.1 dp: stable below ~0.2
