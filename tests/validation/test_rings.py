@@ -1,4 +1,4 @@
-"""Colliding rubber rings (paper section 4, Figs 12-13; SPEC section 8): fracture with eps = 0,
+"""Colliding rubber rings (paper section 4, Figs 12-13): fracture with eps = 0,
 bounce in one piece with eps = 0.2, at the paper's resolution; and the fragment metrics they use.
 
 The solid's terms themselves are checked in tests/unit/test_solid_terms.py.
@@ -12,7 +12,7 @@ import pytest
 from sphwarp import Simulation
 from sphwarp.analysis import rings as rm
 
-# -- colliding rings (SPEC section 8) at the paper's resolution, to just past maximum compression --
+# -- colliding rings (Figs 12-13) at the paper's resolution, to just past maximum compression --
 # Fracture needs the paper's dp = 0.1: at dp = 0.125-0.2 the eps = 0 rings only shed single
 # particles by t = 90.  At dp = 0.1 the eps = 0 rings break into pieces at t ~ 69 (maximum
 # compression of the bouncing eps = 0.2 case: t = 69.5), so the runs stop at T_RINGS.
@@ -20,8 +20,15 @@ T_RINGS = 76.0
 _RINGS: dict = {}
 
 
-def rings_run(eps: float) -> dict:
-    """Rings scene for ``eps`` to T_RINGS: pieces per ring and CoM x-velocities every time unit."""
+class _BrokenError(Exception):
+    """Raised by the recorder to end a run at its first fracture."""
+
+
+def rings_run(eps: float, until_broken: bool = False) -> dict:
+    """Rings scene for ``eps`` to T_RINGS: pieces per ring and CoM x-velocities every time unit.
+
+    ``until_broken``: stop at the first record with a ring in pieces (the rest of the run is not used).
+    """
     if eps in _RINGS:
         return _RINGS[eps]
     sim = Simulation.from_scene("rings", {"eps": eps, "t_end": T_RINGS}, device="cpu", threads=2)
@@ -34,8 +41,13 @@ def rings_run(eps: float) -> dict:
         sizes = [rm.fragments(x[body == k], 1.5 * s.config.dp) for k in (0, 1)]
         rec["pieces"].append([int(np.sum(z >= rm.MIN_PIECE)) for z in sizes])
         rec["vcom"].append([float(np.average(v[body == k, 0], weights=m[body == k])) for k in (0, 1)])
+        if until_broken and max(rec["pieces"][-1]) > 1:
+            raise _BrokenError
 
-    sim.run(every=50, callback=record)
+    try:
+        sim.run(every=50, callback=record)
+    except _BrokenError:
+        pass
     out = {k: np.array(val) for k, val in rec.items()}
     out["finite"] = bool(np.all(np.isfinite(sim.velocities())) and np.all(np.isfinite(sim.stresses())))
     _RINGS[eps] = out
@@ -43,12 +55,13 @@ def rings_run(eps: float) -> dict:
 
 
 def test_rings_eps0_fracture_near_maximum_compression(report):
-    r = rings_run(0.0)
+    r = rings_run(0.0, until_broken=True)
     broken = r["pieces"].max(axis=1) > 1
     assert broken.any(), "eps = 0: no ring broke into more than one piece"
     t_break = r["t"][np.argmax(broken)]
     report["rings eps=0 first fracture t (dp=0.1)"] = t_break
     assert 55.0 <= t_break <= T_RINGS  # near maximum compression (t ~ 70), not at first contact
+    assert 62.0 <= t_break <= 72.0  # band: measured 67 (recorded every time unit)
 
 
 def test_rings_eps02_bounce_in_one_piece(report):
@@ -59,6 +72,7 @@ def test_rings_eps02_bounce_in_one_piece(report):
     assert v0[0] > 0.05 and v1[0] < -0.05
     report["rings eps=0.2 CoM velocity at t=76"] = v0[-1]
     assert v0[-1] < 0.0 and v1[-1] > 0.0, "eps = 0.2: the centre-of-mass velocities did not reverse"
+    assert v0[-1] < -0.0025 and v1[-1] > 0.0025  # band: measured -0.0074 (of 0.059 before contact)
 
 
 def test_fragment_and_gap_metrics_on_known_sets():
