@@ -38,7 +38,7 @@ def test_stable_dt_is_the_cfl_rule(device):
     # the viscous part is a large share of the rule here, so dropping it could not pass
     assert CFL * h / (c_max + v_max) > 1.5 * expected
     sim.step()
-    assert sim.last_dt == pytest.approx(expected, rel=2e-6)  # the step used it
+    assert sim.t == pytest.approx(expected, rel=2e-6)  # the step used it
 
 
 def test_dt_limit(device):
