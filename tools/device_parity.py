@@ -7,7 +7,9 @@ The GPU machine has no CPU compiler for Warp, so the two runs happen on differen
     python tools/device_parity.py compare cpu.npz gpu.npz
 
 ``compare`` prints one JSON object: max |x_a - x_b| / dp, max relative density difference and
-the clumping metrics of both.
+the clumping metrics of both.  On a machine where Warp is staged by hand rather than installed,
+run it through ``tools/with_warp.sh`` (SPHWARP_WARP_DIR names the staged warp's folder), as
+``tools/device_run.sh`` does.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""`sphwarp check`: run a paper test case and measure it against the exact solution / SPEC.
+"""`sphwarp check`: run a paper test case and measure it against the exact solution or the paper.
 
 Each check runs the scene for eps = 0 and eps = 0.2 (the paper's pair) unless the caller fixes
 eps, and returns one dict of metrics per eps plus the reference value each is compared with.
@@ -6,61 +6,53 @@ eps, and returns one dict of metrics per eps plus the reference value each is co
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 
 from sphwarp.analysis import metrics
 from sphwarp.core.particles import FLUID
+from sphwarp.experiments import runner
+from sphwarp.experiments.cases import rings
+from sphwarp.experiments.output import cell, text_table
 from sphwarp.simulation import Simulation
 
-# (metric, description, reference from SPEC / the paper)
-EXPANSION_METRICS = [
-    ("verr80", "velocity error, central 80%, t = 2.26", "eps=0.2: within 2% (Fig 9); ref <= 0.1%"),
-    ("verr90", "velocity error, central 90%, t = 2.26", "eps=0.2: ref 2-2.6%"),
-    ("rho_err_max", "max |central density error|, t <= 5", "eps=0.2: ~2%; eps=0: > 10%"),
-    ("t_rho_10pct", "first t with |density error| > 10%", "eps=0: 3.8-4.4 (paper ~4)"),
-    ("adj_t4", "spacing metric adj at t = 4", "1 = even spacing"),
-    ("adj_t5", "spacing metric adj at t = 5", "near 0 = pairing"),
-]
-DISK_METRICS = [
-    ("f05_t0.26", "f05 at t = 0.26", "eps=0.2: 0"),
-    ("f05_t0.52", "f05 at t = 0.52", "eps=0: ~0.17 (NumPy ref)"),
-    ("f05_t1.04", "f05 at t = 1.04", "eps=0: ~0.44; eps=0.2: 0"),
-    ("f07_t1.04", "f07 at t = 1.04", ""),
-    ("dmin_t1.04", "dmin / dp at t = 1.04", "eps=0.2: regular lattice"),
-]
+
+def metric_table(text: str) -> list[tuple[str, str, str]]:
+    """(metric, description, reference from the paper) rows from columns two or more spaces apart."""
+    rows = [re.split(r"\s{2,}", line.strip(), maxsplit=2) for line in text.strip().splitlines()]
+    return [(key, desc, ref[0] if ref else "") for key, desc, *ref in rows]
+
+
+EXPANSION_METRICS = metric_table(
+    """
+    verr80       velocity error, central 80%, t = 2.26  eps=0.2: within 2% (Fig 9); ref <= 0.1%
+    verr90       velocity error, central 90%, t = 2.26  eps=0.2: ref 2-2.6%
+    rho_err_max  max |central density error|, t <= 5    eps=0.2: ~2%; eps=0: > 10%
+    t_rho_10pct  first t with |density error| > 10%     eps=0: 3.8-4.4 (paper ~4)
+    adj_t4       spacing metric adj at t = 4            1 = even spacing
+    adj_t5       spacing metric adj at t = 5            near 0 = pairing
+    """
+)
+DISK_METRICS = metric_table(
+    """
+    f05_t0.26   f05 at t = 0.26        eps=0.2: 0
+    f05_t0.52   f05 at t = 0.52        eps=0: ~0.17 (NumPy ref)
+    f05_t1.04   f05 at t = 1.04        eps=0: ~0.44; eps=0.2: 0
+    f07_t1.04   f07 at t = 1.04
+    dmin_t1.04  dmin / dp at t = 1.04  eps=0.2: regular lattice
+    """
+)
 
 
 def _near(t: float, target: float, dt: float) -> bool:
     return abs(t - target) < 0.5 * dt
 
 
-def _writer(sim: Simulation, out: str | None):
-    """An HDF5 run file for the figures, or None."""
-    if out is None:
-        return None
-    from sphwarp.io import HDF5Writer
-
-    return HDF5Writer(out, sim, force=True)
-
-
-def _timed_run(sim: Simulation, record: Callable, progress: Callable | None, writer) -> float:
-    """Run to the scene's t_end calling ``record`` every step; close ``writer``; the wall seconds."""
-    import time
-
-    t0 = time.perf_counter()
-    try:
-        sim.run(every=1, callback=record, progress=progress)
-    finally:
-        if writer is not None:
-            writer.close()
-    return time.perf_counter() - t0
-
-
 def expansion(
     overrides: dict | None = None, device: str | None = None, progress: Callable | None = None
 ) -> dict:
-    """Metrics of the 1D expansion (SPEC section 7) for one configuration."""
-    sim = Simulation.from_scene("expansion_1d", overrides, device=device)
+    """Metrics of the 1D expansion for one configuration."""
+    sim = runner.simulation("expansion_1d", overrides, device)
     c = sim.config
     x0 = sim.initial.x.ravel().copy()
     ic = metrics.central_index(x0)
@@ -83,13 +75,13 @@ def expansion(
             if _near(s.t, tt, dt):
                 out[key] = metrics.spacing_adjacency(s.positions(), x0, L)
 
-    sim.run(t_end=max(c.t_end, 5.0), every=1, callback=record, progress=progress)
+    runner.run(sim, t_end=max(c.t_end, 5.0), observe=record, progress=progress)
     return out
 
 
 def disk(overrides: dict | None = None, device: str | None = None, progress: Callable | None = None) -> dict:
-    """Clumping metrics of the negative-pressure disk (SPEC section 6), 1000 steps."""
-    sim = Simulation.from_scene("disk", overrides, device=device)
+    """Clumping metrics of the negative-pressure disk, 1000 steps."""
+    sim = runner.simulation("disk", overrides, device)
     c = sim.config
     out = {"eps": c.eps, "n": sim.n}
     dt = sim.stable_dt()
@@ -101,174 +93,69 @@ def disk(overrides: dict | None = None, device: str | None = None, progress: Cal
                 for k, val in m.items():
                     out[f"{k}_t{tt}"] = val
 
-    sim.run(steps=1000, every=1, callback=record, progress=progress)
+    runner.run(sim, steps=1000, observe=record, progress=progress)
     out["t_end"] = sim.t
     return out
 
 
-RINGS_METRICS = [
-    ("n", "particles", ""),
-    ("t_contact", "first contact (gap < dp)", "free flight would close the 3 dp gap at t = 1.7"),
-    ("t_max_compression", "maximum compression (min CoM distance)", ""),
-    ("t_separation", "separation (pieces of the rings > 2h apart after max compression)", ""),
-    ("frag_max_1.5", "max fragments per ring (link 1.5 dp)", "eps=0: > 1 (Fig 12); eps=0.2: 1"),
-    ("frag_max_1.3", "max fragments per ring (link 1.3 dp)", ""),
-    ("frag_max_1.7", "max fragments per ring (link 1.7 dp)", ""),
-    ("frag_end_1.5", "fragments per ring at the end (1.5 dp)", "eps=0: fragments reattach"),
-    ("pieces_max", "max pieces (>= 10 particles) per ring", "eps=0: > 1; eps=0.2: 1"),
-    ("t_first_piece", "first time a ring is in > 1 piece", "eps=0: near max compression"),
-    ("pieces_end", "pieces per ring at the end", ""),
-    ("dx_500us", "horizontal diameter, 500 us after impact", "TODY: within 10%"),
-    ("dy_500us", "vertical diameter, 500 us after impact", "TODY: within error"),
-    ("dx_1000us", "horizontal diameter, 1000 us after impact", ""),
-    ("dy_1000us", "vertical diameter, 1000 us after impact", ""),
-    ("vcom_min", "min CoM x-velocity of the left ring", "< 0: reversed (initial +0.059)"),
-    ("vcom_end", "CoM x-velocity of the left ring at the end", ""),
-    ("momentum_err", "max |P(t) - P(0)| / sum m |v0|", "< 1e-6"),
-    ("energy_0", "total energy at t = 0", ""),
-    ("energy_end", "total energy at the end", "alpha = 1 dissipates"),
-    ("t_end", "end time", "> impact + 85"),
-    ("wall_s", "wall time (s)", ""),
-    ("ms_per_step", "wall time per step (ms)", ""),
-]
-
-
-def rings(
-    overrides: dict | None = None,
-    device: str | None = None,
-    progress: Callable | None = None,
-    scene: str = "rings",
-    every_t: float = 0.5,
-    out: str | None = None,
-    frame_every_t: float = 1.0,
-) -> dict:
-    """Collision metrics of the rubber rings (SPEC section 8), recorded every ``every_t`` time units.
-
-    Times and lengths are reported in the paper's units (1 cm, 1 cm / c0) whatever the scene's.
-
-    ``out``: also write an HDF5 run file with a frame every ``frame_every_t`` (for the figures).
+RINGS_METRICS = metric_table(
     """
-
-    import numpy as np
-
-    from sphwarp.analysis import rings as rm
-
-    sim = Simulation.from_scene(scene, overrides, device=device)
-    c = sim.config
-    body = sim.body
-    m = sim.masses()
-    dt = sim.stable_dt()
-    every = max(1, int(round(every_t * c.r_outer / 4.0 / c.c0 / dt)))
-    lu = c.r_outer / 4.0  # the paper's length unit, 1 cm (outer radius 4 cm): 1 in `rings`, 0.01 m in SI
-    tu = lu / c.c0  # its time unit, 1 cm / c0
-    frames: list[dict] = []
-    writer = _writer(sim, out)
-    frame_every = max(1, int(round(frame_every_t * tu / dt)))
-
-    def record(s: Simulation) -> None:
-        if writer is not None and s.step_count % frame_every == 0:
-            writer.write(s)
-        if s.step_count % every and s.t < c.t_end - 0.5 * dt:
-            return
-        fm = rm.frame_metrics(s.positions(), s.velocities(), s.densities(), m, s.stresses(), body, c.dp,
-                              c.rho0, c.c0, c.mu)  # fmt: skip
-        fm["t"] = s.t
-        frames.append(fm)
-
-    wall = _timed_run(sim, record, progress, writer)
-    t = np.array([f["t"] for f in frames]) / tu
-    gap = np.array([f["gap"] for f in frames]) / c.dp
-    comd = np.array([f["com1"] - f["com0"] for f in frames])
-    res: dict = {"eps": c.eps, "n": sim.n, "t_end": float(t[-1]), "wall_s": wall}
-    res["ms_per_step"] = 1e3 * wall / max(sim.step_count, 1)
-    touching = np.nonzero(gap < 1.0)[0]
-    i_c = int(touching[0]) if len(touching) else None
-    res["t_contact"] = float(t[i_c]) if i_c is not None else None
-    i_m = int(np.argmin(comd))
-    res["t_max_compression"] = float(t[i_m])
-    # separation: the rings' pieces (not a stray particle) more than the kernel's reach 2h apart
-    gap_pieces = np.array([f["gap_pieces"] for f in frames]) / c.dp
-    sep = np.nonzero((gap_pieces > 2.0 * c.h_over_dp) & (np.arange(len(t)) > i_m))[0]
-    res["t_separation"] = float(t[sep[0]]) if len(sep) else None
-    for lk in rm.LINKS:
-        key = f"{lk:g}"
-        res[f"frag_max_{key}"] = max(max(f["frag0"][key], f["frag1"][key]) for f in frames)
-    res["frag_end_1.5"] = max(frames[-1]["frag0"]["1.5"], frames[-1]["frag1"]["1.5"])
-    pieces = np.array([max(f["pieces0"], f["pieces1"]) for f in frames])
-    res["pieces_max"] = int(pieces.max())
-    res["pieces_end"] = int(pieces[-1])
-    res["t_first_piece"] = float(t[np.argmax(pieces > 1)]) if pieces.max() > 1 else None
-    near = np.abs(t - t[i_m]) <= 10.0
-    res["frag_near_max_compression_1.5"] = max(
-        max(f["frag0"]["1.5"], f["frag1"]["1.5"]) for f, ok in zip(frames, near, strict=True) if ok
-    )
-    if i_c is not None:
-        for us in (500, 1000):
-            target = t[i_c] + us / rm.US_PER_UNIT
-            if target <= t[-1] + 1e-9:
-                j = int(np.argmin(np.abs(t - target)))
-                res[f"dx_{us}us"] = 0.5 * (frames[j]["dx0"] + frames[j]["dx1"]) / lu
-                res[f"dy_{us}us"] = 0.5 * (frames[j]["dy0"] + frames[j]["dy1"]) / lu
-    vcom = np.array([f["vcom0"] for f in frames]) / c.c0
-    res["vcom_min"] = float(vcom.min())
-    res["vcom_end"] = float(vcom[-1])
-    res["vcom_right_end"] = float(frames[-1]["vcom1"] / c.c0)
-    p = np.array([f["momentum"] for f in frames])
-    v0 = sim.initial.v
-    scale = float(np.sum(sim.initial.m * np.linalg.norm(v0, axis=1)))
-    res["momentum_err"] = float(np.abs(p - p[0]).max() / scale)
-    e = np.array([sum(f["energy"]) for f in frames])
-    res["energy_0"] = float(e[0])
-    res["energy_end"] = float(e[-1])
-    res["series"] = {
-        "t": t.tolist(),
-        "gap_dp": gap.tolist(),
-        "gap_pieces_dp": gap_pieces.tolist(),
-        "frag_1.5": [[f["frag0"]["1.5"], f["frag1"]["1.5"]] for f in frames],
-        "pieces": [[f["pieces0"], f["pieces1"]] for f in frames],
-        "vcom": [[f["vcom0"], f["vcom1"]] for f in frames],
-        "dx": [[f["dx0"], f["dx1"]] for f in frames],
-        "dy": [[f["dy0"], f["dy1"]] for f in frames],
-        "energy": [f["energy"] for f in frames],
-    }
-    return res
+    n                  particles
+    t_contact          first contact (gap < dp)                free flight would close the 3 dp gap at t = 1.7
+    t_max_compression  maximum compression (min CoM distance)
+    t_separation       separation (pieces of the rings > 2h apart after max compression)
+    frag_max_1.5       max fragments per ring (link 1.5 dp)    eps=0: > 1 (Fig 12); eps=0.2: 1
+    frag_max_1.3       max fragments per ring (link 1.3 dp)
+    frag_max_1.7       max fragments per ring (link 1.7 dp)
+    frag_end_1.5       fragments per ring at the end (1.5 dp)  eps=0: fragments reattach
+    pieces_max         max pieces (>= 10 particles) per ring   eps=0: > 1; eps=0.2: 1
+    t_first_piece      first time a ring is in > 1 piece       eps=0: near max compression
+    pieces_end         pieces per ring at the end
+    dx_500us           horizontal diameter, 500 us after impact  TODY: within 10%
+    dy_500us           vertical diameter, 500 us after impact  TODY: within error
+    dx_1000us          horizontal diameter, 1000 us after impact
+    dy_1000us          vertical diameter, 1000 us after impact
+    vcom_min           min CoM x-velocity of the left ring     < 0: reversed (initial +0.059)
+    vcom_end           CoM x-velocity of the left ring at the end
+    momentum_err       max |P(t) - P(0)| / sum m |v0|          < 1e-6
+    energy_0           total energy at t = 0
+    energy_end         total energy at the end                 alpha = 1 dissipates
+    t_end              end time                                > impact + 85
+    wall_s             wall time (s)
+    ms_per_step        wall time per step (ms)
+    """
+)
 
 
 def format_table(results: list[dict], rows_spec: list[tuple]) -> str:
     """A plain-text table: one row per metric, one column per run."""
     head = ["metric"] + [f"eps={r['eps']:g}" for r in results] + ["reference"]
-    rows = [head]
-    for key, desc, ref in rows_spec:
-        vals = []
-        for r in results:
-            v = r.get(key)
-            vals.append("-" if v is None else f"{v:.4g}")
-        rows.append([desc, *vals, ref])
-    widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
-    lines = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=False)) for row in rows]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
+    return text_table(
+        [head] + [[desc, *(cell(r.get(key)) for r in results), ref] for key, desc, ref in rows_spec]
+    )
 
 
-BOX_TANK_METRICS = [
-    ("bottom_t0", "box bottom height at t = 0 (m)", "paper: 0.2"),
-    ("bottom_t0.28", "box bottom height at t = 0.28 s (m)", "paper: 0.1"),
-    ("angle_t0.28", "box tilt at t = 0.28 s (rad)", ""),
-    ("descends", "box bottom falls monotonically until t = 0.28 s (1 = yes)", "1"),
-    ("crest_h_t0.28", "wave crest height ahead of the box, t = 0.28 s (m)", "> depth"),
-    ("crest_x_t0.28", "wave crest position, t = 0.28 s (m)", ""),
-    ("crest_h_max", "highest crest ahead of the box, t <= t_end (m)", ""),
-    ("v_max", "largest fluid speed (m/s)", "c0 / 10 or less"),
-    ("escaped", "fluid particles outside the tank at the end", "0"),
-    ("d_bottom_t0.28", "|bottom(eps) - bottom(eps=0)| / bottom(eps=0) at t = 0.28 s", "paper: ~1%"),
-    ("d_surface_med_t0.28", "median |surface(eps) - surface(eps=0)| / depth, t = 0.28 s", "paper: ~1%"),
-    ("d_surface_max_t0.28", "max |surface(eps) - surface(eps=0)| / depth, t = 0.28 s", "the plunging tip"),
-    ("n", "particles (fluid + wall + box)", ""),
-    ("steps", "time steps", ""),
-    ("wall_s", "wall time (s)", ""),
-    ("ms_per_step", "wall time per step (ms)", ""),
-    ("wall_s_per_sim_s", "wall time per simulated second (s)", ""),
-]
+BOX_TANK_METRICS = metric_table(
+    """
+    bottom_t0            box bottom height at t = 0 (m)                               paper: 0.2
+    bottom_t0.28         box bottom height at t = 0.28 s (m)                          paper: 0.1
+    angle_t0.28          box tilt at t = 0.28 s (rad)
+    descends             box bottom falls monotonically until t = 0.28 s (1 = yes)    1
+    crest_h_t0.28        wave crest height ahead of the box, t = 0.28 s (m)           > depth
+    crest_x_t0.28        wave crest position, t = 0.28 s (m)
+    crest_h_max          highest crest ahead of the box, t <= t_end (m)
+    v_max                largest fluid speed (m/s)                                    c0 / 10 or less
+    escaped              fluid particles outside the tank at the end                  0
+    d_bottom_t0.28       |bottom(eps) - bottom(eps=0)| / bottom(eps=0) at t = 0.28 s  paper: ~1%
+    d_surface_med_t0.28  median |surface(eps) - surface(eps=0)| / depth, t = 0.28 s   paper: ~1%
+    d_surface_max_t0.28  max |surface(eps) - surface(eps=0)| / depth, t = 0.28 s      the plunging tip
+    n                    particles (fluid + wall + box)
+    steps                time steps
+    wall_s               wall time (s)
+    ms_per_step          wall time per step (ms)
+    wall_s_per_sim_s     wall time per simulated second (s)
+    """
+)
 
 
 def box_tank(
@@ -278,7 +165,7 @@ def box_tank(
     out: str | None = None,
     frame_dt: float = 0.01,
 ) -> dict:
-    """The box falling into the tank (SPEC section 9): box trajectory, wave crest, free surface.
+    """The box falling into the tank: box trajectory, wave crest, free surface.
 
     Samples every ``frame_dt`` seconds of simulated time; ``out`` also writes an HDF5 run file
     with a frame at each sample (for the figures).
@@ -292,12 +179,12 @@ def box_tank(
         from sphwarp.config import ConfigError
 
         raise ConfigError("check box_tank measures the box: box = false is for `sphwarp run` (still water)")
-    sim = Simulation.from_scene("box_tank", overrides, device=device)
+    sim = runner.simulation("box_tank", overrides, device)
     c = sim.config
     body = sim.body
     series: dict = {"t": [], "bottom": [], "x": [], "y": [], "angle": [], "crest_x": [], "crest_h": []}
     res: dict = {"eps": c.eps, "n": sim.n, "v_max": 0.0}
-    writer = _writer(sim, out)
+    writer = runner.writer(sim, out)
     next_t = [0.0]
 
     def record(s: Simulation) -> None:
@@ -318,7 +205,7 @@ def box_tank(
         if writer is not None:
             writer.write(s)
 
-    wall = _timed_run(sim, record, progress, writer)
+    wall = runner.run(sim, observe=record, progress=progress, out=writer).wall_s
     t = np.array(series["t"])
     res.update(steps=sim.step_count, wall_s=wall, ms_per_step=1e3 * wall / max(sim.step_count, 1))
     res["wall_s_per_sim_s"] = wall / max(sim.t, 1e-300)
