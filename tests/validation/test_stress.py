@@ -62,7 +62,7 @@ def test_sweeps_job_lists():
 
 
 def test_linear_theory_columns():
-    # SPEC section 5 / docs/dispersion.md: directional form, rho = 0.98, h = 1.3 dp, n = 4, along x
+    # docs/dispersion.md: directional form, rho = 0.98, h = 1.3 dp, n = 4, along x
     assert stress.critical(0.98, 1.3, 4.0, "longitudinal", 0.0) == pytest.approx(0.150, abs=0.002)
     assert math.isinf(stress.critical(0.98, 1.3, 4.0, "transverse", 0.0))  # no eps stabilises it
     lo, hi = stress.window(0.98, 1.1, 4.0, "transverse", 0.0)  # at h = 1.1 dp: stable below ~0.2
@@ -78,36 +78,46 @@ def test_linear_theory_columns():
 
 
 def test_boundary_table_from_rows():
-    assert stress._ranges([0.0, 0.1, 0.2, 0.3, 0.5], [False, True, True, False, True]) == "0.1-0.2, 0.5"
-    assert stress._ranges([0.0, 0.1], [False, False]) == "none"
     rows = []
-    for eps, onset in ((0.0, 0.3), (0.1, 1.5), (0.2, None), (0.3, 0.9)):
+    for eps, onset, mode in ((0.0, 0.3, "longitudinal"), (0.1, 1.5, "transverse"), (0.2, None, None),
+                             (0.3, 0.9, "longitudinal")):  # fmt: skip
         rows.append({"sweep": "h", "kind": "disk", "eps": eps, "h_over_dp": 1.3, "onset": onset,
-                     "blowup": False, "t_reached": onset or stress.T_MAX})  # fmt: skip
+                     "mode": mode, "blowup": False, "t_reached": onset or stress.T_MAX})  # fmt: skip
     rows.append({"sweep": "h", "kind": "disk", "eps": 0.4, "h_over_dp": 1.3, "blowup": True, "t_reached": 1})
+    rows.append({"sweep": "h", "kind": "disk", "eps": 0.5, "h_over_dp": 1.3, "onset": None, "blowup": False,
+                 "t_reached": stress.T_MAX})  # fmt: skip
     (line,) = stress.boundary_table(rows, "h")
-    assert line["stable_t1.04"] == "0.1-0.2"
-    assert line["stable_t2.08"] == "0.2"
+    assert line["stable_t1.04"] == "0.1-0.2, 0.5"  # runs of consecutive eps
+    assert line["stable_t2.08"] == "0.2, 0.5"
+    assert line["disorder L"] == "0, 0.3" and line["disorder T"] == "0.1"
+    assert line["no disorder by 2.08"] == "0.2, 0.5"
+    assert stress.boundary_table([{**r, "mode": None} for r in rows], "h")[0]["disorder L"] == "none"
     assert line["eps_crit longitudinal 0 deg"] == pytest.approx(0.150, abs=0.002)
     assert line["earliest onset, eps >= eps_crit l0"] == 0.9
     assert line["latest onset (eps)"] == "none by 2.08"
     assert line["stable eps, transverse 0 deg"] == "never"
-    rows[2]["onset"] = 1.9  # now every eps clumps: eps = 0.2 the latest
+    rows[2]["onset"] = rows[2]["t_reached"] = 1.9  # now every eps clumps: eps = 0.2 the latest
+    rows[5]["onset"] = rows[5]["t_reached"] = 1.2
     assert stress.boundary_table(rows, "h")[0]["latest onset (eps)"] == "1.90 (0.2)"
     assert "| h_over_dp |" in stress.markdown_table([line])
 
 
-def test_jobs_in_process(local):
+def test_jobs_in_process(local, report):
     out, rows = local
+    for k, r in rows.items():
+        for name in ("onset", "mode_onset", "verr80", "t_reached"):
+            if isinstance(r.get(name), float):
+                report[f"stress job {k[0]} {k[1]} eps={k[2]} rho={k[3]} cfl={k[4]} {name}"] = r[name]
     clump = rows[("map", "disk", 0.0, 0.95, -1)]
     calm = rows[("map", "disk", 0.2, 0.95, -1)]
-    assert clump["onset"] is not None and clump["onset"] < 0.3 and not clump["blowup"]
+    assert clump["onset"] is not None and clump["onset"] < 0.3 and not clump["blowup"]  # measured 0.25
     assert clump["mode"] == "longitudinal" and clump["mode_onset"] <= clump["onset"]  # eps = 0: L mode
     assert calm["onset"] is None and calm["t_reached"] == pytest.approx(0.3)
     assert clump["particles"] == 1976 and "n" not in clump  # the exponent's key is not overwritten
     assert clump["eps_crit_l0"] == pytest.approx(0.150, abs=0.002) and clump["sigma_lin"] > 0
     ok = rows[("cfl", "expansion", -1, -1, 0.4)]
     assert ok["blowup"] is False and ok["verr80"] < 0.01
+    assert ok["verr80"] < 0.005  # band: measured 0.00219 (dp = 0.2, cfl = 0.4)
     assert rows[("cfl", "expansion", -1, -1, 60.0)]["blowup"] is True
     boom = rows[("cfl", "rings", 0.2, -1, 10.0)]
     assert boom["blowup"] is True and "blow-up" in boom["error"]

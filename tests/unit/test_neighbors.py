@@ -10,10 +10,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import warp as wp
 
-from sphwarp.core.neighbors import _MAX_CELLS_PER_AXIS, grid_dims, nearest_distances, neighbor_lists
+from sphwarp.core.neighbors import NeighborList, grid_dims, nearest_distances, neighbor_lists
 
 BAND = 1e-5  # relative band around the radius where float32 rounding may decide either way
+
+
+def _vec3(points: np.ndarray, device) -> wp.array:
+    p = np.zeros((len(points), 3), dtype=np.float32)
+    p[:, : points.shape[1]] = points
+    return wp.array(p, dtype=wp.vec3, device=device)
 
 
 def _f32(points) -> np.ndarray:
@@ -98,7 +105,8 @@ def test_large_domain_aliasing(dim, device):
     radius = 1e-3 if dim == 1 else 1.0  # 1D: 2e6 cells needed, more than the 1D cap
     lo, hi = -1000.0, 1000.0
     dims = grid_dims(dim, [lo] * dim, [hi] * dim, radius)
-    assert dims[0] == _MAX_CELLS_PER_AXIS[dim], "the test must exercise the capped grid"
+    cap = grid_dims(dim, [0.0] * dim, [1e12] * dim, 1.0)[0]  # the most cells per axis
+    assert dims[0] == cap, "the test must exercise the capped grid"
     period = dims[0] * radius  # shifting by this lands in the same bucket
     centres = rng.uniform(-900.0, 900.0 - period if period < 1800 else 900.0, size=(12, dim))
     if period < 1800:
@@ -175,8 +183,6 @@ def _list_pairs(nl):
 @pytest.mark.parametrize("dim", [1, 2, 3])
 def test_verlet_list_stays_exact_as_points_move(dim, device):
     """NeighborList.ensure keeps every pair closer than the support, rebuilding only when needed."""
-    from sphwarp.core.neighbors import NeighborList, _as_vec3
-
     rng = np.random.default_rng(11 + dim)
     n = 400
     pts = rng.uniform(-3.0, 2.0, size=(n, dim))
@@ -184,7 +190,7 @@ def test_verlet_list_stays_exact_as_points_move(dim, device):
     nl = NeighborList(dim, pts.min(axis=0), pts.max(axis=0), support, n, device=device, skin=0.2)
     for step, scale in enumerate([0.0, 0.01, 0.02, 0.3, 0.001]):
         pts = pts + rng.uniform(-scale, scale, size=pts.shape) * support
-        nl.ensure(_as_vec3(pts, device), support)
+        nl.ensure(_vec3(pts, device), support)
         d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
         true = {(a, b) for a, b in zip(*np.nonzero(d < support * (1 - 1e-5)), strict=True) if a != b}
         got = _list_pairs(nl)
@@ -196,16 +202,84 @@ def test_verlet_list_stays_exact_as_points_move(dim, device):
 
 def test_verlet_list_capacity_grows(device):
     """A cluster denser than the first build's capacity enlarges the list instead of dropping pairs."""
-    from sphwarp.core.neighbors import NeighborList, _as_vec3
-
     rng = np.random.default_rng(3)
     sparse = rng.uniform(0, 10, size=(300, 2))
     nl = NeighborList(2, [0, 0], [10, 10], 0.5, 300, device=device)
-    nl.ensure(_as_vec3(sparse, device), 0.5)
+    nl.ensure(_vec3(sparse, device), 0.5)
     cap0 = nl.capacity
     dense = sparse.copy()
     dense[:200] = 5.0 + rng.uniform(-0.2, 0.2, size=(200, 2))
-    nl.ensure(_as_vec3(dense, device), 0.5)
+    nl.ensure(_vec3(dense, device), 0.5)
     assert nl.capacity > cap0
     d = np.linalg.norm(dense[:, None] - dense[None], axis=-1)
     assert nl.counts.numpy().tolist() == [int(np.sum((row < nl.radius) & (row > -1))) - 1 for row in d]
+
+
+# -- the simulation's Verlet list at the edge of its tolerance ---------------------------------------
+
+
+def _move(sim, moves: dict[int, np.ndarray]) -> None:
+    """Displace particles on the device behind the list's back (set_state would invalidate it)."""
+    perm = sim.state.perm.numpy()
+    raw = sim.state.x.numpy().copy()
+    for p, d in moves.items():
+        slot = int(np.flatnonzero(perm == p)[0])
+        raw[slot, : sim.dim] += np.asarray(d, dtype=np.float32)
+    sim.state.x.assign(raw)
+
+
+def _edge_of_list(device):
+    """Three particles in tension (rho = 0.95 rho0): 0 and 2 neighbours at 1 dp; 1 just outside the
+    list radius from 0 (so not in the list, and beyond the support)."""
+    from sphwarp import Simulation
+
+    sim = Simulation.from_scene("lattice", {"nx": 3, "ny": 1, "alpha": 0.0, "beta": 0.0}, device=device)
+    sim.derivatives()
+    support, radius = 2.0 * sim.h, sim.nlist.radius
+    assert radius > support
+    x = np.array([[0.0, 0.0], [radius * (1.0 + 1e-4), 0.0], [-1.0, 0.0]])
+    sim.set_state(x=x)
+    d0 = sim.derivatives()
+    assert np.abs(d0["dvdt"][1]).max() == 0.0  # 1 is out of reach
+    return sim, support, radius
+
+
+def test_list_tolerance_is_half_the_skin(device):
+    """Two particles closing in on each other by d each close their gap by 2 d: the list radius
+    covers the support while 2 d <= radius - support, so the tolerated d is (radius - support) / 2."""
+    sim, support, radius = _edge_of_list(device)
+    assert sim.nlist.tolerance2(support) == pytest.approx((0.5 * (radius - support)) ** 2, rel=1e-12)
+    assert sim.nlist.tolerance2(radius * 1.01) is None  # a support beyond the radius: rebuild
+
+
+def test_moves_within_the_tolerance_keep_the_list_and_the_physics(device):
+    """Particles 0 and 1 each moved 0.99 x the tolerance towards each other (their gap shrinks by
+    1.98 x): the list is kept, and the derivatives equal those of a freshly built list."""
+    sim, support, _ = _edge_of_list(device)
+    d = 0.99 * np.sqrt(sim.nlist.tolerance2(support))
+    builds = sim.nlist.builds
+    _move(sim, {0: [d, 0.0], 1: [-d, 0.0]})
+    kept = sim.derivatives()
+    assert sim.nlist.builds == builds and sim.nlist.valid
+    sim.set_state(x=sim.positions())  # the same positions, the list invalidated
+    fresh = sim.derivatives()
+    assert sim.nlist.builds == builds + 1
+    for k in ("dvdt", "drhodt"):
+        np.testing.assert_allclose(kept[k], fresh[k], rtol=0, atol=1e-6 * np.abs(fresh["dvdt"]).max())
+    assert np.abs(fresh["dvdt"][0]).max() > 0.0
+
+
+def test_a_move_beyond_the_tolerance_rebuilds(device):
+    """One particle moved 1.01 x the tolerance from where the list was built: rebuilt at once, and a
+    pair it brought into reach is in the new list."""
+    sim, support, radius = _edge_of_list(device)
+    tol = np.sqrt(sim.nlist.tolerance2(support))
+    builds = sim.nlist.builds
+    _move(sim, {1: [-1.01 * tol, 0.0]})
+    sim.derivatives()
+    assert sim.nlist.builds == builds + 1
+    # now 1 is within the support of 0 (moved into reach without a tolerance check would miss it)
+    _move(sim, {1: [-(radius - support), 0.0]})
+    d = sim.derivatives()
+    assert np.linalg.norm(sim.positions()[1] - sim.positions()[0]) < support
+    assert np.abs(d["dvdt"][1]).max() > 0.0
