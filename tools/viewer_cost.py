@@ -26,7 +26,7 @@ cores used by each Chromium and the viewer's display process are printed per win
 worktree of an earlier commit), each viewer with its own browser page (pages none or idle): the
 ratio is then this tree's viewer against that one, under the same load.
 
-``--first-frame K`` opens the viewer page K times with playwright (as tests/test_viewer.py does)
+``--first-frame K`` opens the viewer page K times with playwright (as tests/interface/test_viewer.py does)
 and prints the time from ``page.goto`` to the first frame with particles on the canvas.
 """
 
