@@ -142,25 +142,33 @@ def pair_loop(verlet: bool, boundary: bool, visit):
             k_a = kind[a]
         if wp.static(verlet):
             n_all = x.shape[0]
+            # the list's fields as locals, read once, not from the struct at every neighbour
+            nbrs = nb.nbrs
+            capacity = nb.capacity
+            col_major = nb.col_major
             for j in range(nb.counts[a]):
-                b = nb.nbrs[list_index(a, j, n_all, nb.capacity, nb.col_major)]
+                b = nbrs[list_index(a, j, n_all, capacity, col_major)]
                 r_ab = xa - x[b]
                 r2 = wp.dot(r_ab, r_ab)
                 if wp.static(boundary):
                     if k_a != 0 and kind[b] == k_a:
-                        r2 = support2  # out of reach: no self-interaction of a wall or a box
-                if r2 < support2 and r2 > 0.0:
-                    acc = visit(pa, acc, b, r_ab, r2, ctx)
+                        continue  # no self-interaction of a wall or a box
+                # skip, rather than visit under an if: the sums then stay in registers
+                if not (r2 < support2 and r2 > 0.0):  # (and a NaN distance: no pair)
+                    continue
+                acc = visit(pa, acc, b, r_ab, r2, ctx)
         else:
             for b in wp.hash_grid_query(nb.grid, xa, 2.0 * h):
-                if b != a:
-                    r_ab = xa - x[b]
-                    r2 = wp.dot(r_ab, r_ab)
-                    if wp.static(boundary):
-                        if k_a != 0 and kind[b] == k_a:
-                            r2 = support2
-                    if r2 < support2 and r2 > 0.0:
-                        acc = visit(pa, acc, b, r_ab, r2, ctx)
+                if b == a:
+                    continue
+                r_ab = xa - x[b]
+                r2 = wp.dot(r_ab, r_ab)
+                if wp.static(boundary):
+                    if k_a != 0 and kind[b] == k_a:
+                        continue
+                if not (r2 < support2 and r2 > 0.0):  # (and a NaN distance: no pair)
+                    continue
+                acc = visit(pa, acc, b, r_ab, r2, ctx)
         return acc
 
     return loop
