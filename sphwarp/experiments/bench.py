@@ -1,4 +1,5 @@
-"""`sphwarp bench speed`: time one right-hand side and one full step of the disk lattice and the rings.
+"""`sphwarp bench speed`: time one right-hand side and one full step of the disk lattice, the rings
+and the 3D ball.
 
 Cases (N particles each):
 
@@ -6,7 +7,13 @@ Cases (N particles each):
   so the particle count is close to N;
 - ``rings``: the colliding rubber rings (elastic solid with the artificial stress, XSPH, linear
   EOS) with dp scaled so the two rings hold about N particles, the gap between them kept at
-  2 dp and dt = 0.2 dp as in the scene (0.02 at dp = 0.1).
+  2 dp and dt = 0.2 dp as in the scene (0.02 at dp = 0.1);
+- ``sphere``: the sphere builder (a ball of fluid cut from a cubic lattice, the disk's 3D
+  counterpart) at h = 1.3 dp, eps = 0.2, alpha = 0.01, dp chosen so the count is close to N.
+
+Each row also counts the neighbours: the particles within the kernel support 2h of each particle,
+taken from the Verlet list's rows (which hold the pairs within 2h (1 + skin) at the list's build)
+by their distance now, as a mean over all particles and over the interior of the disk or ball.
 
 Times are warm (kernels compiled, a few steps run first) and synchronised. A right-hand side is
 the best mean of ``repeat`` batches of calls at one state (no neighbour-list rebuild); a step is
@@ -28,15 +35,20 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import warp as wp
 
 from sphwarp.experiments import numpy_baseline as baseline
 from sphwarp.experiments import runner
 from sphwarp.experiments.output import pyplot
 
-CASES = ("disk", "rings")
+CASES = ("disk", "rings", "sphere")
+DEFAULT_CASES = ("disk", "rings")  # without --cases
 DEFAULT_CPU_SIZES = (2_500, 10_000, 40_000, 160_000, 640_000)
 DEFAULT_GPU_SIZES = (1_000_000, 2_000_000, 4_000_000)
+# Cases with sizes of their own without --n: {case: (CPU sizes, GPU sizes)}.
+CASE_SIZES = {"sphere": ((40_000, 160_000, 640_000), (1_000_000, 2_000_000, 4_000_000, 8_000_000))}
+NEIGHBOUR_SAMPLE = 1 << 17  # rows of a full list read back for the neighbour count at most
 STEP_BATCH = 25  # steps per timed batch at least: one cell sort period
 SOURCE_ROOT = Path(__file__).resolve().parents[2]  # the folder that holds this sphwarp package
 # The issue's targets: (case, requested N, device kind, row key, scale to the unit, limit, unit).
@@ -60,12 +72,21 @@ def rings_overrides(n: int, r_inner: float = 3.0, r_outer: float = 4.0) -> dict:
     return {"dp": dp, "r_inner": r_inner, "r_outer": r_outer, "x_centre": r_outer + dp, "dt": 0.2 * dp}
 
 
+def sphere_overrides(n: int, radius: float = 0.1) -> dict:
+    """Sphere-builder keys for a ball of about ``n`` particles: dp from the volume 4/3 pi R^3,
+    h = 1.3 dp and dt = 0.2 h (the scene's 0.0026 at dp = 0.01)."""
+    dp = radius * (4.0 * math.pi / (3.0 * n)) ** (1.0 / 3.0)
+    return {"dp": dp, "radius": radius, "eps": 0.2, "alpha": 0.01, "h_over_dp": 1.3, "dt": 0.2 * 1.3 * dp}
+
+
 def case_overrides(case: str, n: int) -> dict:
     """The scene keys of a bench case at about ``n`` particles."""
     if case == "disk":
         return lattice_overrides(n)
     if case == "rings":
         return rings_overrides(n)
+    if case == "sphere":
+        return sphere_overrides(n)
     raise ValueError(f"unknown bench case {case!r} (expected one of {', '.join(CASES)})")
 
 
@@ -95,10 +116,77 @@ def timed(
 _timed = timed  # the old name, still imported by tools/
 
 
+def default_sizes(case: str, device: str) -> tuple[int, ...]:
+    """The particle counts a case is timed at without ``--n`` on ``device``."""
+    cpu, gpu = CASE_SIZES.get(case, (DEFAULT_CPU_SIZES, DEFAULT_GPU_SIZES))
+    return cpu if str(device) == "cpu" else gpu
+
+
+def _list_rows(nl, a0: int, a1: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``a0:a1`` of a Verlet list on the host: their counts (a1 - a0,) and entries
+    (a1 - a0, capacity), whatever the list's layout (row-major on a CPU, column-major on a GPU)."""
+    n, cap = nl.n, nl.capacity
+    counts = nl.counts[a0:a1].numpy()
+    if nl.col_major:
+        cols = [nl.nbrs[j * n + a0 : j * n + a1].numpy() for j in range(cap)]
+        return counts, np.stack(cols, axis=1)
+    return counts, nl.nbrs[a0 * cap : a1 * cap].numpy().reshape(a1 - a0, cap)
+
+
+def neighbour_stats(sim, interior_radius: float | None = None, sample: int = NEIGHBOUR_SAMPLE) -> dict:
+    """The number of other particles within the kernel support 2h of a particle, from the Verlet
+    list's rows (each entry's distance now; the list also holds the skin's pairs), as a mean over
+    all particles and over those within ``interior_radius`` of the origin (None: no interior).
+
+    A half list (each pair once: the CPU's default) is read whole and each pair counted for both
+    particles; of a full list (a GPU's) at most ``sample`` rows are read, in 8 blocks spread over
+    the particles (in cell order, so each block is a compact region). ``list_per_particle``: the
+    list's entries per particle as a full list would hold them (twice a half list's), skin included.
+    """
+    nl = sim.nlist
+    if not nl.valid or nl.capacity == 0:
+        return {}
+    x = sim.state.x.numpy()[:, : sim.dim].astype(np.float64)
+    support2 = (2.0 * sim.h) ** 2
+    n = sim.n
+    if nl.half or n <= sample:
+        blocks = [(a, min(a + 32_768, n)) for a in range(0, n, 32_768)]
+    else:
+        size = sample // 8
+        blocks = [(int(a), int(a) + size) for a in np.linspace(0, n - size, 8)]
+    full = np.zeros(n, dtype=np.int64)
+    seen = np.zeros(n, dtype=bool)
+    entries = 0
+    for a0, a1 in blocks:
+        counts, nbrs = _list_rows(nl, a0, a1)
+        entries += int(counts.sum())
+        valid = np.arange(nl.capacity)[None, :] < counts[:, None]
+        rows = np.repeat(np.arange(a0, a1), counts)
+        cols = nbrs[valid]
+        near = ((x[cols] - x[rows]) ** 2).sum(axis=1) < support2
+        full += np.bincount(rows[near], minlength=n)
+        if nl.half:
+            full += np.bincount(cols[near], minlength=n)
+        seen[a0:a1] = True
+    out = {
+        "list_half": bool(nl.half),
+        "list_skin": nl.skin,
+        "list_per_particle": (2 if nl.half else 1) * entries / int(seen.sum()),
+        "neighbours_rows": int(seen.sum()),
+        "neighbours_2h_mean": float(full[seen].mean()),
+    }
+    if interior_radius is not None:
+        inner = seen & (np.linalg.norm(x, axis=1) <= interior_radius)
+        out["neighbours_2h_interior"] = float(full[inner].mean()) if inner.any() else None
+        out["neighbours_interior_rows"] = int(inner.sum())
+    return out
+
+
 def bench_size(n: int, device: str | None = None, repeat: int = 3, case: str = "disk") -> dict:
     """ms per right-hand side, ms per step and ns per particle-step of one case at about ``n``."""
     wall = time.perf_counter()
-    sim = runner.simulation(case, case_overrides(case, n), device)
+    keys = case_overrides(case, n)
+    sim = runner.simulation(case, keys, device)
     sim.step(3)
 
     def rhs():
@@ -110,10 +198,13 @@ def bench_size(n: int, device: str | None = None, repeat: int = 3, case: str = "
     t_rhs = timed(rhs, sim.device, repeat=repeat)
     builds0, steps0 = sim.nlist.builds, sim.step_count
     t_step = timed(step, sim.device, repeat=repeat, min_calls=STEP_BATCH)
+    # the interior of the disk or ball: particles whose whole support lies inside, a dp to spare
+    inner = keys["radius"] - 2.0 * sim.h - sim.dp if "radius" in keys else None
     return {
         "case": case,
         "n_requested": n,
         "n": sim.n,
+        "dim": sim.dim,
         "device": str(sim.device),
         "integrator": sim.config.integrator,
         "evals_per_step": sim.integrator.evals,
@@ -122,6 +213,7 @@ def bench_size(n: int, device: str | None = None, repeat: int = 3, case: str = "
         "ms_per_step": 1e3 * t_step,
         "ns_per_particle_step": 1e9 * t_step / sim.n,
         "list_builds_per_step": (sim.nlist.builds - builds0) / max(sim.step_count - steps0, 1),
+        **neighbour_stats(sim, inner),
         "wall_s": time.perf_counter() - wall,
     }
 
@@ -279,7 +371,7 @@ def plot_scaling(results: list[dict], path: str | Path) -> None:
     ``bench speed --json`` results."""
     plt = pyplot("--plot")
     fig, ax = plt.subplots(figsize=(6.0, 4.2))
-    markers = {"disk": "o", "rings": "s"}
+    markers = {"disk": "o", "rings": "s", "sphere": "^"}
     for res in results:
         info = res["info"]
         name = info["device_name"]

@@ -40,6 +40,23 @@ def _bench_cases(text: str) -> tuple[str, ...]:
     return cases
 
 
+def _bench_scenes(text: str) -> tuple[str, ...]:
+    import difflib
+
+    from sphwarp.experiments.bench_scenes import scene_names
+
+    names = scene_names()
+    scenes = tuple(c.strip() for c in text.split(",") if c.strip())
+    for s in scenes:
+        if s not in names:
+            hint = difflib.get_close_matches(s, names, n=1)
+            more = f"; did you mean {hint[0]!r}?" if hint else ""
+            raise argparse.ArgumentTypeError(f"unknown scene {s!r} (built-in: {', '.join(names)}){more}")
+    if not scenes:
+        raise argparse.ArgumentTypeError(f"expected a comma list of built-in scenes, got {text!r}")
+    return scenes
+
+
 def _view_options(sp) -> None:
     sp.add_argument("--port", type=port, default=8080, help="viewer port (default 8080; 0: any free)")
     sp.add_argument("--host", default="127.0.0.1", help="viewer address (default 127.0.0.1; 0.0.0.0: all)")
@@ -105,10 +122,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser(
         "bench",
-        help="time the right-hand side and the full step on 2D lattices; `bench accuracy`: error vs time",
+        help="time the right-hand side and the full step (`bench scenes`: every built-in scene); "
+        "`bench accuracy`: error vs time",
     )
     b.add_argument(
-        "what", nargs="?", choices=["speed", "accuracy"], default="speed", help="speed (default) or accuracy"
+        "what",
+        nargs="?",
+        choices=["speed", "scenes", "accuracy"],
+        default="speed",
+        help="speed (default), scenes or accuracy",
     )
     b.add_argument(
         "--case",
@@ -124,7 +146,24 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--device", type=_device, default=None)
     b.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     b.add_argument(
-        "--cases", type=_bench_cases, default=None, help="speed: disk,rings (default both)", metavar="LIST"
+        "--cases",
+        type=_bench_cases,
+        default=None,
+        help="speed: disk,rings,sphere (default disk,rings)",
+        metavar="LIST",
+    )
+    b.add_argument(
+        "--scenes",
+        type=_bench_scenes,
+        default=None,
+        help="scenes: built-in scenes (default all)",
+        metavar="LIST",
+    )
+    b.add_argument(
+        "--seconds",
+        type=positive_float,
+        default=3.0,
+        help="scenes: timed seconds per scene, after the warm-up (default 3)",
     )
     b.add_argument("--no-startup", action="store_true", help="speed: skip the cold/warm start-up probe")
     b.add_argument(
@@ -142,7 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="JSON",
         help="speed: also plot these earlier `bench speed --json` outputs (e.g. a GPU run)",
     )
-    b.add_argument("--csv", metavar="FILE", help="speed: the rows as CSV")
+    b.add_argument("--csv", metavar="FILE", help="speed, scenes: the rows as CSV")
 
     st = sub.add_parser(
         "stress", help="stability sweeps (dt, eps, n, h/dp, rho/rho0): blow-up, clumping onset, fragments"
@@ -459,7 +498,30 @@ def cmd_bench(args) -> int:
         if args.json:
             print(json.dumps(res, default=float))
         return 0
+    if args.what == "scenes":
+        return _bench_scenes_cmd(args)
     return _bench_speed(args)
+
+
+def _bench_scenes_cmd(args) -> int:
+    from sphwarp.experiments import bench, bench_scenes, output
+    from sphwarp.simulation import default_device
+
+    _check_device(args.device)
+    device = args.device or default_device()
+    info = bench.run_info(device)
+    scenes = list(args.scenes or bench_scenes.scene_names())
+    print(f"device {info['device']} ({info['device_name']}), {args.seconds:g} s per scene", file=sys.stderr)
+    rows = bench_scenes.run_all(
+        scenes, device, args.seconds, log=lambda m: print(m, file=sys.stderr, flush=True)
+    )
+    info["loadavg_end"] = list(os.getloadavg())
+    print(bench_scenes.table(rows), flush=True)
+    if args.csv:
+        output.write_csv(rows, Path(args.csv))
+    if args.json:
+        print(json.dumps({"info": info, "seconds_per_scene": args.seconds, "rows": rows}))
+    return 0
 
 
 def _read_bench_json(path: str) -> dict:
@@ -487,8 +549,7 @@ def _bench_speed(args) -> int:
     earlier = [_read_bench_json(p) for p in args.plot_with]
     _check_device(args.device)
     device = args.device or default_device()
-    cases = args.cases or bench.CASES
-    sizes = args.n or (bench.DEFAULT_CPU_SIZES if device == "cpu" else bench.DEFAULT_GPU_SIZES)
+    cases = args.cases or bench.DEFAULT_CASES
     info = bench.run_info(device)
     print(
         f"device {info['device']} ({info['device_name']}), warp {info['warp_version']}, "
@@ -497,14 +558,19 @@ def _bench_speed(args) -> int:
         flush=True,
     )
     rows = []
-    print(f"{'case':>6} {'N':>9} {'device':>7} {'ms/rhs':>10} {'ms/step':>10} {'ns/particle-step':>17}")
+    print(
+        f"{'case':>6} {'N':>9} {'device':>7} {'ms/rhs':>10} {'ms/step':>10} {'ns/particle-step':>17} "
+        f"{'nbrs<2h':>8} {'interior':>8} list"
+    )
     for case in cases:
-        for n in sizes:
+        for n in args.n or bench.default_sizes(case, device):
             r = bench.bench_size(n, device, case=case)
             rows.append(r)
+            kind = "half" if r.get("list_half") else "full"
             print(
                 f"{case:>6} {r['n']:>9} {r['device']:>7} {r['ms_per_rhs']:>10.3f} {r['ms_per_step']:>10.3f} "
-                f"{r['ns_per_particle_step']:>17.1f}",
+                f"{r['ns_per_particle_step']:>17.1f} {output.cell(r.get('neighbours_2h_mean'), '8.2f'):>8} "
+                f"{output.cell(r.get('neighbours_2h_interior'), '8.2f'):>8} {kind}",
                 flush=True,
             )
     result: dict = {"info": info, "rows": rows}
