@@ -1,11 +1,13 @@
 """`sphwarp bench scenes`: the wall time per step of each built-in scene at its own N and defaults.
 
 Each scene is built with no overrides, run a few steps untimed (its kernels compiled or loaded
-from the cache, its neighbour list built), then timed: one step, and then as many as fit in the
-rest of the scene's time budget, in one run, synchronised at the end. The time per step is the
-mean over all the timed steps (cell sorts and list rebuilds included as they come), so a budget of
-a few seconds bounds the whole command by the scenes' build, compile and budget times. A blow-up
-ends the scene's timing (the steps before it still count) and is named in its row.
+from the cache, its neighbour list built), then timed in batches, each synchronised at its end:
+one step, then half of what the rest of the scene's time budget holds at the mean so far (at most
+twice the steps done; none past the scene's ``t_end``), until the budget is spent. The time per
+step is the mean over all the timed steps (cell sorts and list rebuilds included as they come),
+so a budget of a few seconds bounds the whole command by the scenes' build, compile and budget
+times. A blow-up ends the scene's timing (the steps before it still count) and is named in its
+row.
 """
 
 from __future__ import annotations
@@ -51,13 +53,16 @@ def bench_scene(scene: str, device: str | None = None, seconds: float = 3.0) -> 
     sim = runner.simulation(scene, None, device)
     _, _, out = _timed_run(sim, WARMUP_STEPS)
     warmup_s = time.perf_counter() - t0
-    steps, wall = 0, 0.0
-    if not out.blowup:
-        steps, wall, out = _timed_run(sim, 1)
-        more = int((seconds - wall) / max(wall, 1e-9))
-        if more > 0 and not out.blowup:
-            s2, w2, out = _timed_run(sim, more)
-            steps, wall = steps + s2, wall + w2
+    steps, wall, batch = 0, 0.0, 1
+    while batch > 0 and not out.blowup:
+        done, w, out = _timed_run(sim, batch)
+        steps, wall = steps + done, wall + w
+        # half the steps the rest of the budget holds at the mean so far (so a batch overshoots
+        # little where its steps cost more than the earlier ones), at most double those done,
+        # and none past the scene's own end (past it a scene may leave its domain)
+        left = int((seconds - wall) * steps / max(wall, 1e-9))
+        to_end = int((float(sim.config.t_end) - sim.t) / max(sim.last_dt, 1e-300))
+        batch = min(left // 2 if left > 1 else left, 2 * steps, to_end)
     per_step = wall / steps if steps else None
     return {
         "scene": scene,
@@ -89,7 +94,7 @@ def run_all(
         r = bench_scene(scene, device, seconds)
         rows.append(r)
         if log is not None:
-            tail = f" (blow-up: {r['error']})" if r["error"] else ""
+            tail = f" ({r['error']})" if r["error"] else ""
             ms = cell(r["ms_per_step"], ".3f")
             log(f"{scene}: N = {r['n']}, {ms} ms/step over {r['steps_timed']} steps{tail}")
     return rows
