@@ -26,6 +26,7 @@ from sphwarp.core.passes import (
     material,
     no_rows,
     signal_kernel,
+    solid_finish_kernel,
     solid_stress_kernel,
 )
 from sphwarp.core.rigid import RigidBodies
@@ -58,7 +59,8 @@ class Physics:
 
     def features(self, eps: float, half: bool) -> Features:
         """The terms to compile at the artificial-pressure ``eps`` (a term whose coefficients are
-        all zero is not computed).  ``half``: each fluid pair once, from a half Verlet list."""
+        all zero is not computed).  ``half``: each pair once, from a half Verlet list (fluids and
+        solids; the grid-query path always gathers)."""
         return Features(
             viscosity=self.alpha > 0.0 or self.beta > 0.0,
             visc_all_pairs=self.visc_all_pairs,
@@ -70,7 +72,7 @@ class Physics:
             solid=self.solid,
             dim=self.dim if self.solid else 0,
             boundary=self.boundary,
-            half=half and self.verlet and not self.solid,
+            half=half and self.verlet,
         )
 
 
@@ -100,7 +102,7 @@ class RightHandSide:
         self.device = state.device
         self.h, self.dp, self.eps = float(h), float(dp), float(eps)
         self.split = Split(state.n, self.device, threads, block_dim)
-        # each pair once (half Verlet lists; fluids only): the CPU's default, not a GPU's
+        # each pair once (half Verlet lists): the CPU's default, not a GPU's
         self.half_lists = self.device.is_cpu if half_lists is None else bool(half_lists)
         # pair passes launched before the list check's answer (evaluate); pays where launches are async
         self.speculate = self.device.is_cuda
@@ -115,7 +117,7 @@ class RightHandSide:
         self.nlist = NeighborList(phys.dim, lo, hi, 2.0 * h, state.n, self.device, half=half)
         # half lists: each CPU thread sums pair shares into its own row
         self.rows = (
-            HalfListRows(self.split.threads, state.n, phys.xsph, self.device)
+            HalfListRows(self.split.threads, state.n, phys.xsph, self.device, solid=phys.solid)
             if half
             else no_rows(self.device)
         )
@@ -139,6 +141,8 @@ class RightHandSide:
             out.append(finish_kernel(f))
         if f.solid:
             out.append(solid_stress_kernel(f))
+            if f.half:
+                out.append(solid_finish_kernel(f))
         return out
 
     def params(self) -> PairParams:
@@ -197,7 +201,7 @@ class RightHandSide:
         """The stress pass (solids) and the pair pass, with the EOS pass already done at this state."""
         f, prm, nb = self.features, self.params(), self.nlist.neighbours(x, self.state.kind)
         if f.solid:
-            launch_solid(self.split, solid_stress_kernel(f), nb, self.state, v, S, dS, prm, self.phys.mu)
+            launch_solid(self.split, f, nb, self.state, v, S, dS, prm, self.phys.mu, self.rows)
         out = Derivatives()
         out.dvdt, out.drhodt, out.dxsph = F, D, W
         launch_pairs(self.split, f, nb, self.state, v, prm, self.rows, out)

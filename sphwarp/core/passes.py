@@ -257,21 +257,49 @@ def launch_eos(split: Split, kernel, state, mat: Material, rho, x, x_ref, limit2
 
 @wp.struct
 class SolidInputs:
+    """What the stress pass reads of the neighbours, and (half lists) this thread's row of
+    velocity-gradient shares for neighbours b, ``grad_rows[slot]``."""
+
     v: wp.array(dtype=wp.vec3)
     aux: wp.array(dtype=wp.vec4)
     h: float
     norm: float
+    slot: int
+    grad_rows: wp.array2d(dtype=wp.mat33)
 
 
-@wp.func
-def velocity_gradient_share(
-    va: wp.vec3, grad_v: wp.mat33, b: int, r_ab: wp.vec3, r2: float, inp: SolidInputs
-):
-    """Neighbour b's term of the SPH velocity gradient (:func:`velocity_gradient_term`) added."""
-    r = wp.sqrt(r2)
-    aux_b = inp.aux[b]
-    grad_w = (cubic_dwdr(r, inp.h, inp.norm) / r) * r_ab
-    return grad_v + velocity_gradient_term(aux_b[0], aux_b[1], va - inp.v[b], grad_w)
+@wp.struct
+class SolidParticle:
+    """Particle a as the velocity gradient sees it."""
+
+    v: wp.vec3
+    m: float
+    rho: float
+
+
+def velocity_gradient_share(half: bool):
+    """Visit of the velocity-gradient loop: neighbour b's term (:func:`velocity_gradient_term`)
+    added to a's sum.
+
+    ``half`` (each pair once): a's share is m_b/rho_b (v_b - v_a) (x) grad_a W_ab; b's, by its own
+    formula, m_a/rho_a (v_a - v_b) (x) grad_b W_ba with grad_b W_ba = -grad_a W_ab, i.e.
+    -(m_a/rho_a) v_ab (x) grad_a W_ab: the same outer product as a's, weighted by a's volume
+    instead of b's (so ``velocity_gradient_term`` with a's m and rho and the same v_ab, grad_a W).
+    It goes into this thread's row.
+    """
+
+    @wp.func
+    def visit(pa: SolidParticle, grad_v: wp.mat33, b: int, r_ab: wp.vec3, r2: float, inp: SolidInputs):
+        r = wp.sqrt(r2)
+        aux_b = inp.aux[b]
+        grad_w = (cubic_dwdr(r, inp.h, inp.norm) / r) * r_ab
+        v_ab = pa.v - inp.v[b]
+        if wp.static(half):
+            rows = inp.grad_rows
+            rows[inp.slot, b] = rows[inp.slot, b] + velocity_gradient_term(pa.m, pa.rho, v_ab, grad_w)
+        return grad_v + velocity_gradient_term(aux_b[0], aux_b[1], v_ab, grad_w)
+
+    return visit
 
 
 def solid_stress_kernel(f: Features):
@@ -282,14 +310,46 @@ def solid_stress_kernel(f: Features):
     rings), and the artificial stress R_a (4.12)-(4.13) in sigma's principal frame (2D: the
     paper's rotation by theta; 3D: eigenframe).  Outputs ``dsdt``, ``sig`` = sigma_a / rho_a^2 and
     ``rart`` = R_a for the momentum pass (4.11).
+
+    Half lists (``f.half``): this kernel only sums the velocity gradient, each pair once, a's sum
+    and b's shares into the thread's row of ``grad_rows``; :func:`solid_finish_kernel` adds the
+    rows up and does the per-particle rest.
     """
-    return _solid_stress_kernel(f.verlet, f.boundary, f.dim, f.artificial_pressure)
+    return _solid_stress_kernel(f.verlet, f.boundary, f.dim, f.artificial_pressure, f.half)
+
+
+def _stress_state(dim: int, artificial_stress: bool):
+    """The per-particle end of the stress pass: from a's velocity gradient, dS/dt (4.8), sigma/rho^2
+    (4.6) and R_a (4.12)-(4.13) written at a."""
+    art_stress = artificial_stress_2d if dim == 2 else artificial_stress_3d
+
+    @wp.func
+    def stress_state(
+        a: int,
+        grad_v: wp.mat33,
+        rho_a: float,
+        p: float,
+        s: wp.array(dtype=wp.mat33),
+        mu: float,
+        eps: float,
+        dsdt: wp.array(dtype=wp.mat33),
+        sig: wp.array(dtype=wp.mat33),
+        rart: wp.array(dtype=wp.mat33),
+    ):
+        s_a = s[a]
+        dsdt[a] = jaumann_stress_rate(s_a, grad_v, mu)
+        sigma = stress_tensor(p, s_a)
+        sig[a] = sigma / (rho_a * rho_a)
+        if wp.static(artificial_stress):
+            rart[a] = art_stress(sigma, rho_a, eps)
+
+    return stress_state
 
 
 @cache
-def _solid_stress_kernel(verlet: bool, boundary: bool, dim: int, artificial_stress: bool):
-    art_stress = artificial_stress_2d if dim == 2 else artificial_stress_3d
-    gradient = pair_loop(verlet, boundary, velocity_gradient_share)
+def _solid_stress_kernel(verlet: bool, boundary: bool, dim: int, artificial_stress: bool, half: bool):
+    gradient = pair_loop(verlet, boundary, velocity_gradient_share(half))
+    stress_state = _stress_state(dim, artificial_stress)
 
     @wp.kernel(module="unique", enable_backward=False)
     def solid_stress(
@@ -305,28 +365,75 @@ def _solid_stress_kernel(verlet: bool, boundary: bool, dim: int, artificial_stre
         rart: wp.array(dtype=wp.mat33),
     ):
         a = offset + wp.tid()
-        grad_v = gradient(nb, a, inp.h, inp.v[a], wp.mat33(0.0), inp)
-        rho_a = inp.aux[a][1]
-        s_a = s[a]
-        dsdt[a] = jaumann_stress_rate(s_a, grad_v, mu)
-        sigma = stress_tensor(p[a], s_a)
-        sig[a] = sigma / (rho_a * rho_a)
-        if wp.static(artificial_stress):
-            rart[a] = art_stress(sigma, rho_a, eps)
+        aux_a = inp.aux[a]
+        pa = SolidParticle()
+        pa.v = inp.v[a]
+        pa.m = aux_a[0]
+        pa.rho = aux_a[1]
+        grad_v = gradient(nb, a, inp.h, pa, wp.mat33(0.0), inp)
+        if wp.static(half):
+            rows = inp.grad_rows
+            rows[inp.slot, a] = rows[inp.slot, a] + grad_v
+        else:
+            stress_state(a, grad_v, pa.rho, p[a], s, mu, eps, dsdt, sig, rart)
 
     return solid_stress
 
 
-def launch_solid(split: Split, kernel, nb: Neighbours, state, v, S, dS, prm: PairParams, mu: float) -> None:
-    """The stress pass at (nb.x, v, S): dS/dt into ``dS``, sigma/rho^2 and R into ``state.sig``, ``rart``."""
-    inp = SolidInputs()
-    inp.v, inp.aux, inp.h, inp.norm = v, state.aux, prm.h, prm.norm
-    args = [inp, state.p, S, float(mu), prm.eps, dS, state.sig, state.rart]
+@cache
+def solid_finish_kernel(f: Features):
+    """Half lists: the velocity gradient as the sum of the per-thread rows, then the per-particle
+    rest of the stress pass (dS/dt, sigma/rho^2, R_a; see :func:`solid_stress_kernel`)."""
+    stress_state = _stress_state(f.dim, f.artificial_pressure)
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def solid_finish(
+        offset: int,
+        grad_rows: wp.array2d(dtype=wp.mat33),
+        aux: wp.array(dtype=wp.vec4),
+        p: wp.array(dtype=float),
+        s: wp.array(dtype=wp.mat33),
+        mu: float,
+        eps: float,
+        dsdt: wp.array(dtype=wp.mat33),
+        sig: wp.array(dtype=wp.mat33),
+        rart: wp.array(dtype=wp.mat33),
+    ):
+        a = offset + wp.tid()
+        grad_v = wp.mat33(0.0)
+        for t in range(grad_rows.shape[0]):
+            grad_v += grad_rows[t, a]
+        stress_state(a, grad_v, aux[a][1], p[a], s, mu, eps, dsdt, sig, rart)
+
+    return solid_finish
+
+
+def launch_solid(
+    split: Split, f: Features, nb: Neighbours, state, v, S, dS, prm: PairParams, mu: float, rows
+) -> None:
+    """The stress pass at (nb.x, v, S): dS/dt into ``dS``, sigma/rho^2 and R into ``state.sig``, ``rart``
+    (half lists: the gradient's shares into ``rows.g``, then the finishing pass)."""
+    kernel = solid_stress_kernel(f)
+    tail = [state.p, S, float(mu), prm.eps, dS, state.sig, state.rart]
+    if f.half:
+        rows.g.zero_()
 
     def launch(lo: int, hi: int, slot: int) -> None:
-        wp.launch(kernel, hi - lo, inputs=[nb, lo, *args], device=split.device, block_dim=split.block_dim)
+        inp = SolidInputs()
+        inp.v, inp.aux, inp.h, inp.norm = v, state.aux, prm.h, prm.norm
+        inp.slot, inp.grad_rows = slot if f.half else 0, rows.g  # full lists: never written
+        wp.launch(
+            kernel, hi - lo, inputs=[nb, lo, inp, *tail], device=split.device, block_dim=split.block_dim
+        )
 
     split.run(launch)
+    if f.half:
+        finish = solid_finish_kernel(f)
+
+        def launch_finish(lo: int, hi: int, slot: int) -> None:
+            wp.launch(finish, hi - lo, inputs=[lo, rows.g, state.aux, *tail], device=split.device)
+
+        split.run(launch_finish)  # an atan2 (2D) or eig3 (3D) per particle: worth the threads
 
 
 # -- 3. the pair pass: momentum, continuity, XSPH ----------------------------------------------------
@@ -509,12 +616,14 @@ def finish_kernel(f: Features):
 
 
 class HalfListRows:
-    """The per-thread rows of shares of a half-list pair pass (one row per CPU launch)."""
+    """The per-thread rows of shares of the half-list pair passes (one row per CPU launch): dv/dt,
+    d rho/dt, XSPH, and for solids the stress pass's velocity gradient ``g``."""
 
-    def __init__(self, threads: int, n: int, xsph: bool, device):
+    def __init__(self, threads: int, n: int, xsph: bool, device, solid: bool = False):
         self.f = wp.zeros((threads, n), dtype=wp.vec3, device=device)
         self.d = wp.zeros((threads, n), dtype=float, device=device)
         self.x = wp.zeros((threads, n if xsph else 1), dtype=wp.vec3, device=device)
+        self.g = wp.zeros((threads, n if solid else 1), dtype=wp.mat33, device=device)
         self._rows = []
         for slot in range(threads):
             r = HalfRows()
@@ -531,7 +640,7 @@ class HalfListRows:
 
     @property
     def nbytes(self) -> int:
-        return self.f.capacity + self.d.capacity + self.x.capacity
+        return self.f.capacity + self.d.capacity + self.x.capacity + self.g.capacity
 
 
 def no_rows(device) -> HalfListRows:
