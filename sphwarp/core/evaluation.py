@@ -200,11 +200,14 @@ class RightHandSide:
     def pair_passes(self, x, v, F, D, W, S=None, dS=None) -> None:
         """The stress pass (solids) and the pair pass, with the EOS pass already done at this state."""
         f, prm, nb = self.features, self.params(), self.nlist.neighbours(x, self.state.kind)
+        # the passes' work for the thread rule (Split): the list's pairs; grid queries visit the
+        # 3^D cells, some 4x the pairs within 2h of a 2D particle (counted as 30)
+        entries = self.nlist.entries if f.verlet else 30 * self.state.n
         if f.solid:
-            launch_solid(self.split, f, nb, self.state, v, S, dS, prm, self.phys.mu, self.rows)
+            launch_solid(self.split, f, nb, self.state, v, S, dS, prm, self.phys.mu, self.rows, entries)
         out = Derivatives()
         out.dvdt, out.drhodt, out.dxsph = F, D, W
-        launch_pairs(self.split, f, nb, self.state, v, prm, self.rows, out)
+        launch_pairs(self.split, f, nb, self.state, v, prm, self.rows, out, entries)
 
     # -- reductions ------------------------------------------------------------------------------------
     def max_signal(self) -> tuple[float, float]:

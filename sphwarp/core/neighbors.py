@@ -215,6 +215,7 @@ class NeighborList:
         self.radius = 0.0
         self.valid = False
         self.builds = 0
+        self.entries = 0  # pairs held after the last CPU build (the thread rule's measure of work)
 
     def invalidate(self) -> None:
         self.valid = False
@@ -249,6 +250,7 @@ class NeighborList:
             self.counts = wp.array(arrays["nl_counts"], dtype=int, device=self.device)
             self.x_ref = wp.array(arrays["nl_x_ref"], dtype=wp.vec3, device=self.device)
             self.radius = float(scalars["nl_radius"])
+            self.entries = int(np.sum(arrays["nl_counts"]))
         self.builds = int(scalars["nl_builds"])
 
     def build(self, x: wp.array, radius: float) -> None:
@@ -272,6 +274,8 @@ class NeighborList:
             self.capacity = int(math.ceil(1.25 * most)) + 1
             self.nbrs = wp.zeros(self.n * self.capacity, dtype=int, device=self.device)
         wp.copy(self.x_ref, x)
+        if self.device.is_cpu:  # (a GPU does not split its passes: no host copy there)
+            self.entries = int(self.counts.numpy().sum())
         self.moved_flag.zero_()
         self.radius = float(radius)
         self.valid = True

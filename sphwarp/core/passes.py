@@ -19,6 +19,7 @@ normalisation and, for solids, the principal-frame rule of the artificial stress
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -158,39 +159,72 @@ def material(rho0: float, c0: float, gamma: float) -> Material:
 
 
 class Split:
-    """Launches over the particles, split over CPU threads when there are several.
+    """Launches over the particles, split over CPU threads when there are several and it pays.
 
-    Warp runs a CPU launch on one thread and releases the GIL, so a large set is cut into
-    ``threads`` launches over disjoint particle ranges run concurrently; launch ``k`` (its
+    Warp runs a CPU launch on one thread and releases the GIL, so a pass over many particles is cut
+    into ``threads`` launches over disjoint particle ranges run concurrently; launch ``k`` (its
     ``slot``) covers particles ``bounds[k]:bounds[k + 1]``.  On a GPU there is one launch.
+
+    When to split (``threads=None``: all cores, up to 8, but each pass decides): handing a range to
+    a pool thread and waiting for it costs 30-115 us per pass on the 2-core development VM (the
+    most when the other core is idle and must wake), splitting saves at most half the pass's
+    serial time, and on a machine shared with other work the second core is often busy.  So a pass
+    splits only where its estimated serial time ``work_ns`` (the caller's count times the
+    per-unit ``*_NS`` costs below, measured on one thread) exceeds ``BREAK_EVEN_NS``.  Measured
+    there, interleaved runs, best of 6: the fluid pair pass of box_tank (82k pairs, ~1.6 ms) and of
+    a 4,000-particle disk (~1 ms) lose 3-4 % on two threads; the rings' solid passes (68k pairs:
+    gradient ~2 ms, momentum ~4 ms) gain 11-23 % of the step; rings_pysph (293k pairs) 33 %.  So
+    the break-even is ~2 ms of serial work per pass: fluids split from ~8,000 particles (as
+    before), the elastic solid (1.5-3x a fluid's cost per pair) from ~4,000, the per-particle passes
+    (EOS, the solid's finish) only from some 10^5.  A pass launched whole writes the half lists'
+    row 0 alone, so the rule changes nothing but the summation order.  With ``threads`` given,
+    every pass splits (tests, and a caller who knows better).
     """
+
+    BREAK_EVEN_NS = 2.0e6
 
     def __init__(self, n: int, device, threads: int | None = None, block_dim: int = 256):
         self.device = device
         self.block_dim = block_dim  # CUDA threads per block of the pair loops
-        if threads is None:  # all cores (up to 8) for sets large enough to pay
-            threads = min(os.cpu_count() or 1, 8) if n >= 8192 else 1
+        self.auto = threads is None
+        if threads is None:
+            threads = min(os.cpu_count() or 1, 8)
         self.threads = threads if device.is_cpu else 1
         self.bounds = [int(k) for k in np.linspace(0, n, self.threads + 1)]
         self._pool = (
-            ThreadPoolExecutor(self.threads, thread_name_prefix="sphwarp") if self.threads > 1 else None
+            ThreadPoolExecutor(self.threads - 1, thread_name_prefix="sphwarp") if self.threads > 1 else None
         )
 
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=False)
 
-    def run(self, launch: Callable[[int, int, int], None]) -> None:
-        """``launch(lo, hi, slot)`` for every range, concurrently where there are several threads."""
+    def splits(self, work_ns: float) -> bool:
+        """Whether a pass of ``work_ns`` serial nanoseconds runs over several threads."""
+        return self._pool is not None and (not self.auto or work_ns > self.BREAK_EVEN_NS)
+
+    def run(self, launch: Callable[[int, int, int], None], work_ns: float = math.inf) -> None:
+        """``launch(lo, hi, slot)`` for every range, concurrently where there are several threads
+        and the pass's estimated serial time ``work_ns`` pays for them (else one launch, slot 0)."""
         b = self.bounds
-        if self._pool is None:
+        if not self.splits(work_ns):
             launch(0, b[-1], 0)
             return
-        jobs = [
-            self._pool.submit(launch, lo, hi, k) for k, (lo, hi) in enumerate(zip(b[:-1], b[1:], strict=True))
-        ]
+        # ranges 1.. on the pool, range 0 on the calling thread (one hand-over fewer per pass)
+        jobs = [self._pool.submit(launch, b[k], b[k + 1], k) for k in range(1, self.threads)]
+        launch(b[0], b[1], 0)
         for job in jobs:
             job.result()
+
+
+# Serial cost per unit of each pass on one CPU thread (ns; 2D, measured on the development VM),
+# for Split's rule: per particle for the EOS pass and the solid's finishing pass, per list entry
+# (a half list's pair) for the pair passes.
+EOS_NS = 8.0
+SOLID_FINISH_NS = 60.0
+FLUID_PAIR_NS = 20.0
+SOLID_GRADIENT_PAIR_NS = 30.0
+SOLID_PAIR_NS = 60.0
 
 
 # -- 1. the EOS pass -------------------------------------------------------------------------------
@@ -249,7 +283,7 @@ def launch_eos(split: Split, kernel, state, mat: Material, rho, x, x_ref, limit2
     def launch(lo: int, hi: int, slot: int) -> None:
         wp.launch(kernel, hi - lo, inputs=[lo, *args], device=split.device)
 
-    split.run(launch)  # compute-bound (a power per particle): worth both CPU threads
+    split.run(launch, EOS_NS * split.bounds[-1])
 
 
 # -- 2. the elastic solid's stress pass --------------------------------------------------------------
@@ -318,30 +352,32 @@ def solid_stress_kernel(f: Features):
     return _solid_stress_kernel(f.verlet, f.boundary, f.dim, f.artificial_pressure, f.half)
 
 
+@wp.struct
+class StressPass:
+    """The per-particle end of the stress pass: its inputs (P, S, mu, eps) and outputs."""
+
+    p: wp.array(dtype=float)
+    s: wp.array(dtype=wp.mat33)
+    mu: float
+    eps: float
+    dsdt: wp.array(dtype=wp.mat33)
+    sig: wp.array(dtype=wp.mat33)  # sigma / rho^2
+    rart: wp.array(dtype=wp.mat33)  # R_a
+
+
 def _stress_state(dim: int, artificial_stress: bool):
     """The per-particle end of the stress pass: from a's velocity gradient, dS/dt (4.8), sigma/rho^2
     (4.6) and R_a (4.12)-(4.13) written at a."""
     art_stress = artificial_stress_2d if dim == 2 else artificial_stress_3d
 
     @wp.func
-    def stress_state(
-        a: int,
-        grad_v: wp.mat33,
-        rho_a: float,
-        p: float,
-        s: wp.array(dtype=wp.mat33),
-        mu: float,
-        eps: float,
-        dsdt: wp.array(dtype=wp.mat33),
-        sig: wp.array(dtype=wp.mat33),
-        rart: wp.array(dtype=wp.mat33),
-    ):
-        s_a = s[a]
-        dsdt[a] = jaumann_stress_rate(s_a, grad_v, mu)
-        sigma = stress_tensor(p, s_a)
-        sig[a] = sigma / (rho_a * rho_a)
+    def stress_state(a: int, grad_v: wp.mat33, rho_a: float, out: StressPass):
+        s_a = out.s[a]
+        out.dsdt[a] = jaumann_stress_rate(s_a, grad_v, out.mu)
+        sigma = stress_tensor(out.p[a], s_a)
+        out.sig[a] = sigma / (rho_a * rho_a)
         if wp.static(artificial_stress):
-            rart[a] = art_stress(sigma, rho_a, eps)
+            out.rart[a] = art_stress(sigma, rho_a, out.eps)
 
     return stress_state
 
@@ -352,18 +388,7 @@ def _solid_stress_kernel(verlet: bool, boundary: bool, dim: int, artificial_stre
     stress_state = _stress_state(dim, artificial_stress)
 
     @wp.kernel(module="unique", enable_backward=False)
-    def solid_stress(
-        nb: Neighbours,
-        offset: int,
-        inp: SolidInputs,
-        p: wp.array(dtype=float),
-        s: wp.array(dtype=wp.mat33),
-        mu: float,
-        eps: float,
-        dsdt: wp.array(dtype=wp.mat33),
-        sig: wp.array(dtype=wp.mat33),
-        rart: wp.array(dtype=wp.mat33),
-    ):
+    def solid_stress(nb: Neighbours, offset: int, inp: SolidInputs, out: StressPass):
         a = offset + wp.tid()
         aux_a = inp.aux[a]
         pa = SolidParticle()
@@ -375,7 +400,7 @@ def _solid_stress_kernel(verlet: bool, boundary: bool, dim: int, artificial_stre
             rows = inp.grad_rows
             rows[inp.slot, a] = rows[inp.slot, a] + grad_v
         else:
-            stress_state(a, grad_v, pa.rho, p[a], s, mu, eps, dsdt, sig, rart)
+            stress_state(a, grad_v, pa.rho, out)
 
     return solid_stress
 
@@ -388,33 +413,27 @@ def solid_finish_kernel(f: Features):
 
     @wp.kernel(module="unique", enable_backward=False)
     def solid_finish(
-        offset: int,
-        grad_rows: wp.array2d(dtype=wp.mat33),
-        aux: wp.array(dtype=wp.vec4),
-        p: wp.array(dtype=float),
-        s: wp.array(dtype=wp.mat33),
-        mu: float,
-        eps: float,
-        dsdt: wp.array(dtype=wp.mat33),
-        sig: wp.array(dtype=wp.mat33),
-        rart: wp.array(dtype=wp.mat33),
+        offset: int, grad_rows: wp.array2d(dtype=wp.mat33), aux: wp.array(dtype=wp.vec4), out: StressPass
     ):
         a = offset + wp.tid()
         grad_v = wp.mat33(0.0)
         for t in range(grad_rows.shape[0]):
             grad_v += grad_rows[t, a]
-        stress_state(a, grad_v, aux[a][1], p[a], s, mu, eps, dsdt, sig, rart)
+        stress_state(a, grad_v, aux[a][1], out)
 
     return solid_finish
 
 
 def launch_solid(
-    split: Split, f: Features, nb: Neighbours, state, v, S, dS, prm: PairParams, mu: float, rows
+    split: Split, f: Features, nb: Neighbours, state, v, S, dS, prm: PairParams, mu: float, rows, entries: int
 ) -> None:
     """The stress pass at (nb.x, v, S): dS/dt into ``dS``, sigma/rho^2 and R into ``state.sig``, ``rart``
-    (half lists: the gradient's shares into ``rows.g``, then the finishing pass)."""
+    (half lists: the gradient's shares into ``rows.g``, then the finishing pass).  ``entries``: the
+    list's pair count, for the thread rule."""
     kernel = solid_stress_kernel(f)
-    tail = [state.p, S, float(mu), prm.eps, dS, state.sig, state.rart]
+    out = StressPass()
+    out.p, out.s, out.mu, out.eps = state.p, S, float(mu), prm.eps
+    out.dsdt, out.sig, out.rart = dS, state.sig, state.rart
     if f.half:
         rows.g.zero_()
 
@@ -422,18 +441,16 @@ def launch_solid(
         inp = SolidInputs()
         inp.v, inp.aux, inp.h, inp.norm = v, state.aux, prm.h, prm.norm
         inp.slot, inp.grad_rows = slot if f.half else 0, rows.g  # full lists: never written
-        wp.launch(
-            kernel, hi - lo, inputs=[nb, lo, inp, *tail], device=split.device, block_dim=split.block_dim
-        )
+        wp.launch(kernel, hi - lo, inputs=[nb, lo, inp, out], device=split.device, block_dim=split.block_dim)
 
-    split.run(launch)
+    split.run(launch, SOLID_GRADIENT_PAIR_NS * entries)
     if f.half:
         finish = solid_finish_kernel(f)
 
         def launch_finish(lo: int, hi: int, slot: int) -> None:
-            wp.launch(finish, hi - lo, inputs=[lo, rows.g, state.aux, *tail], device=split.device)
+            wp.launch(finish, hi - lo, inputs=[lo, rows.g, state.aux, out], device=split.device)
 
-        split.run(launch_finish)  # an atan2 (2D) or eig3 (3D) per particle: worth the threads
+        split.run(launch_finish, SOLID_FINISH_NS * split.bounds[-1])
 
 
 # -- 3. the pair pass: momentum, continuity, XSPH ----------------------------------------------------
@@ -657,13 +674,15 @@ def launch_pairs(
     prm: PairParams,
     rows: HalfListRows,
     out: Derivatives,
+    entries: int,
 ) -> None:
     """The pair pass at (nb.x, v) with the EOS pass's ``state.aux`` (and, for solids, the stress
     pass's ``state.sig``, ``state.rart``) into ``out``.
 
     With full lists (GPU) every particle's sum is computed by one thread in the same order; with
     the CPU's half lists each thread sums its pairs' shares into its own row, and one more pass
-    adds the rows up (the result depends on the thread count at round-off level only).
+    adds the rows up (the result depends on the thread count at round-off level only).  ``entries``:
+    the list's pair count, for the thread rule.
     """
     kernel = fluid_rhs_kernel(f)
     if f.half:
@@ -681,7 +700,7 @@ def launch_pairs(
             block_dim=split.block_dim,
         )
 
-    split.run(launch)
+    split.run(launch, (SOLID_PAIR_NS if f.solid else FLUID_PAIR_NS) * entries)
     if f.half:
         wp.launch(
             finish_kernel(f),
