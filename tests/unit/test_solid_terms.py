@@ -226,10 +226,13 @@ S3 = np.array(
 )
 
 
-def three_solid(eps: float = 0.0, mu: float = 0.22, alpha: float = 0.0):
+def three_solid(eps: float = 0.0, mu: float = 0.22, alpha: float = 0.0, half: bool = True):
+    """Three particles of unequal mass and density; ``half``: each pair once (b's shares by
+    symmetry, the CPU's default), else every pair from both sides (as on a GPU)."""
     over = {"solid": True, "eos": "linear", "mu": mu, "alpha": alpha, "beta": 0.0, "eps": eps,
             "nx": 3, "ny": 1, "h_over_dp": 1.3}  # fmt: skip
-    sim = Simulation.from_scene("lattice", over, device="cpu")
+    sim = Simulation.from_scene("lattice", over, device="cpu", half_lists=half)
+    assert sim.rhs.features.half == half
     # a linear field plus a kick towards particle 0 for particle 1: pairs approach and recede
     kick = np.array([[0.0, 0.0], [-0.04, -0.01], [0.0, 0.0]])
     v = (X3.astype(np.float64) @ A_GRAD.T + np.array([0.01, -0.02]) + kick).astype(np.float32)
@@ -257,10 +260,12 @@ def _kernel_grads(h: float = 1.3):
     return grad, wab
 
 
-def test_solver_stress_rate_on_three_particles():
+@pytest.mark.parametrize("half", [True, False])
+def test_solver_stress_rate_on_three_particles(half):
     """dS/dt = 2 mu (eps_dot - delta tr/3) + S Omega^T + Omega S (4.8)-(4.10) with the SPH gradient
-    (dv^i/dx^j)_a = sum_b m_b/rho_b (v_b - v_a)^i dW_ab/dx_a^j of a field with nonzero trace."""
-    sim, v = three_solid()
+    (dv^i/dx^j)_a = sum_b m_b/rho_b (v_b - v_a)^i dW_ab/dx_a^j of a field with nonzero trace.
+    Half lists: b's term comes from the pair (a, b) as -(m_a/rho_a) v_ab (x) grad_a W_ab."""
+    sim, v = three_solid(half=half)
     ds = sim.derivatives()["dSdt"]
     grad, _ = _kernel_grads()
     m, rho = M3.astype(np.float64), RHO3.astype(np.float64)
@@ -278,13 +283,15 @@ def test_solver_stress_rate_on_three_particles():
         assert 2 * 0.22 * abs(np.trace(g)) * (1 / 2 - 1 / 3) > 100 * atol
 
 
+@pytest.mark.parametrize("half", [True, False])
 @pytest.mark.parametrize("eps", [0.0, 0.2])
-def test_solver_solid_momentum_on_three_particles(eps):
+def test_solver_solid_momentum_on_three_particles(eps, half):
     """(4.11): dv_a/dt = sum_b m_b (sigma_a/rho_a^2 + sigma_b/rho_b^2 - Pi_ab I
     + f^n (R_a + R_b)) grad_a W_ab with sigma = -P I + S (4.6), P = c0^2 (rho - rho0) (4.7), R the
-    artificial stress (4.12) (2D), f = W(r)/W(dp), n = 4; Pi_ab on approaching pairs."""
+    artificial stress (4.12) (2D), f = W(r)/W(dp), n = 4; Pi_ab on approaching pairs.  Half lists:
+    b's share is -(m_a/m_b) times a's (the pair term is antisymmetric)."""
     alpha, h = 1.0, 1.3
-    sim, v = three_solid(eps=eps, alpha=alpha)
+    sim, v = three_solid(eps=eps, alpha=alpha, half=half)
     dvdt = sim.derivatives()["dvdt"]
     grad, wab = _kernel_grads()
     x, m, rho = X3.astype(np.float64), M3.astype(np.float64), RHO3.astype(np.float64)

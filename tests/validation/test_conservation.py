@@ -176,26 +176,33 @@ def test_set_state_after_sorting_round_trips(make_sim):
         sim.set_state(v=np.zeros((sim.n, 3)))
 
 
-def test_threaded_pair_loop_is_identical(device):
-    """Splitting the CPU pair loop over threads changes nothing, bit for bit, with full lists (each
+@pytest.mark.parametrize("scene, overrides", [("disk", {"noise": 0.3}), ("rings", {"dp": 0.2})])
+def test_threaded_pair_loop_is_identical(device, scene, overrides):
+    """Splitting the CPU pair loops over threads changes nothing, bit for bit, with full lists (each
     particle's sum in one thread); with half lists (each thread's shares in its own row) only at
-    round-off level."""
+    round-off level.  For the elastic rings both the stress pass and the momentum pass split."""
     from sphwarp import Simulation
 
     for half in (False, True):
         runs = [
-            Simulation.from_scene("disk", {"noise": 0.3}, device=device, threads=t, half_lists=half)
+            Simulation.from_scene(scene, overrides, device=device, threads=t, half_lists=half)
             for t in (1, 2, 3)
         ]
         for sim in runs:
             sim.run(steps=20)
+        solid = runs[0].config.solid
         for sim in runs[1:]:
             if half:
                 np.testing.assert_allclose(sim.positions(), runs[0].positions(), rtol=0, atol=1e-5 * sim.dp)
                 np.testing.assert_allclose(sim.densities(), runs[0].densities(), rtol=1e-5)
+                if solid:
+                    s0 = runs[0].stresses()
+                    np.testing.assert_allclose(sim.stresses(), s0, rtol=0, atol=1e-5 * np.abs(s0).max())
             else:
                 np.testing.assert_array_equal(sim.positions(), runs[0].positions())
                 np.testing.assert_array_equal(sim.densities(), runs[0].densities())
+                if solid:
+                    np.testing.assert_array_equal(sim.stresses(), runs[0].stresses())
 
 
 @pytest.mark.parametrize("scene", ["disk", "rings"])
@@ -216,29 +223,42 @@ def test_speculative_pair_passes_change_nothing(device, scene):
 
 
 @pytest.mark.parametrize(
-    "scene, overrides",
+    "scene, overrides, threads",
     [
-        ("disk", {"noise": 0.3, "xsph": True}),
-        ("box_tank", {"dp": 0.02, "box_bottom": 0.16}),
+        ("disk", {"noise": 0.3, "xsph": True}, 2),
+        ("box_tank", {"dp": 0.02, "box_bottom": 0.16}, 2),
+        ("rings", {}, 1),
+        ("rings", {}, 2),
     ],
 )
-def test_half_lists_match_full_lists(device, scene, overrides):
+def test_half_lists_match_full_lists(device, scene, overrides, threads):
     """Each pair once (half list, b's share from a's by symmetry) = every pair from both sides:
-    dv/dt, d rho/dt and XSPH agree to float32 round-off on a disordered state, with walls and a box."""
+    dv/dt, d rho/dt, XSPH (and for the elastic rings dS/dt, whose velocity gradient the stress pass
+    also sums each pair once) agree to float32 round-off on a disordered state, with walls and a box."""
     from sphwarp import Simulation
 
-    sims = [Simulation.from_scene(scene, overrides, device=device, half_lists=h, threads=2) for h in (0, 1)]
+    sims = [
+        Simulation.from_scene(scene, overrides, device=device, half_lists=h, threads=threads) for h in (0, 1)
+    ]
     rng = np.random.default_rng(5)
-    v = 0.05 * sims[0].config.c0 * rng.standard_normal((sims[0].n, sims[0].dim))
-    rho = sims[0].config.rho0 * (1.0 + 0.01 * rng.standard_normal(sims[0].n))
+    n, dim = sims[0].n, sims[0].dim
+    state = {
+        "v": sims[0].velocities() + 0.05 * sims[0].config.c0 * rng.standard_normal((n, dim)),
+        "rho": sims[0].config.rho0 * (1.0 + 0.01 * rng.standard_normal(n)),
+    }
+    if sims[0].config.solid:  # a symmetric deviatoric stress of the size a collision builds
+        s = 0.02 * rng.standard_normal((n, dim, dim))
+        state["S"] = 0.5 * (s + s.transpose(0, 2, 1))
     out = []
     for sim in sims:
-        sim.set_state(v=v, rho=rho)
+        sim.set_state(**state)
         d = sim.derivatives()
-        out.append([d["dvdt"], d["drhodt"]] + ([d["xsph"]] if sim.config.xsph else []))
-    assert sims[1].nlist.half and not sims[0].nlist.half
+        out.append([d["dvdt"], d["drhodt"]] + [d[k] for k in ("xsph", "dSdt") if k in d])
+    assert sims[1].rhs.features.half and not sims[0].rhs.features.half
+    assert sims[1].threads == threads
     pairs = [int(sim.nlist.counts.numpy().sum()) for sim in sims]
     assert 2 * pairs[1] == pairs[0]  # each pair once
+    assert len(out[0]) == (4 if sims[0].config.solid else 3 if sims[0].config.xsph else 2)
     for full, half in zip(*out, strict=True):
         scale = np.max(np.abs(full))
         assert scale > 0
