@@ -4,11 +4,10 @@
     python tools/bit_identity.py --check tests/data/bit_identity.json    # after it: exit 1 on a difference
     python tools/bit_identity.py --check REF.json --npz DIR              # also write the arrays (to diff)
 
-Each case runs a built-in scene at its defaults on the CPU from t = 0 and hashes (SHA-256) the
-bytes of the final x, v, rho (and S for solids, the rigid bodies' q, u); the float64 sum of each
-array is kept beside its hash so that a mismatch says by how much. The scenes here are below
-the size at which a simulation splits its passes over CPU threads, so the result does not depend
-on the machine's core count. ``tests/validation/test_bit_identity.py`` runs the same cases.
+Each case runs a built-in scene at its defaults on the CPU from t = 0, on one thread (so that
+the result does not depend on the machine's core count), and hashes (SHA-256) the bytes of the
+final x, v, rho (and S for solids, the rigid bodies' q, u); the float64 sum of each array is
+kept beside its hash so that a mismatch says by how much. ``tests/validation/test_bit_identity.py`` runs the same cases.
 """
 
 from __future__ import annotations
@@ -35,7 +34,9 @@ def final_arrays(case: str) -> dict[str, np.ndarray]:
     from sphwarp import Simulation
 
     scene, steps, t_end = CASES[case]
-    sim = Simulation.from_scene(scene, device="cpu")
+    sim = Simulation.from_scene(
+        scene, device="cpu", threads=1
+    )  # the record must not depend on the core count
     if steps is not None:
         sim.run(steps=steps)
     else:
