@@ -7,7 +7,8 @@
 Each case runs a built-in scene at its defaults on the CPU from t = 0, on one thread (so that
 the result does not depend on the machine's core count), and hashes (SHA-256) the bytes of the
 final x, v, rho (and S for solids, the rigid bodies' q, u); the float64 sum of each array is
-kept beside its hash so that a mismatch says by how much. ``tests/validation/test_bit_identity.py`` runs the same cases.
+kept beside its hash so that a mismatch says by how much.
+``tests/validation/test_bit_identity.py`` runs the same cases.
 """
 
 from __future__ import annotations
