@@ -21,6 +21,14 @@ elif ! python3 -c "import warp" 2>/dev/null; then
     exit 2
 fi
 export PYTHONPATH="$root${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
+# Not installed (no `pip install -e .` there): the built-in scenes (scenes/) are the package
+# sphwarp.scenes only through the install's mapping, so run a copy of the package with them
+# inside it.
+if ! python3 -c "import sphwarp.scenes" 2>/dev/null; then
+    stage=$(mktemp -d "${TMPDIR:-/tmp}/sphwarp-src.XXXXXX")
+    cp -r "$root/sphwarp" "$stage/sphwarp" && cp -r "$root/scenes" "$stage/sphwarp/scenes"
+    export PYTHONPATH="$stage:$PYTHONPATH"
+fi
 if [ "${BASH_SOURCE[0]}" = "$0" ]; then
     exec "$@"
 fi
