@@ -11,15 +11,25 @@ Layout (one file per run):
   scenes with walls or rigid bodies: body (N,) int32 (0 fluid, 1 wall, 2 + k rigid body k) and,
   for B rigid bodies, rigid_x, rigid_v (F, B, D) float64 (centre and its velocity) and
   rigid_angle, rigid_omega (F, B) float64
-Frames are appended and flushed one by one into ``NAME.part``, which is renamed to ``NAME``
-when the writer closes (also after Ctrl-C), so a crash never leaves a half-written file in place
-of a good one and an interrupted run still leaves a readable file with the frames so far.
+Frames are appended and flushed one by one into a temporary file of a name no one can guess,
+``.NAME.<pid>.<random>.part`` beside ``NAME`` (created exclusively, never through a symbolic link),
+which replaces ``NAME`` atomically when the writer closes (also after Ctrl-C), so a crash never
+leaves a half-written file in place of a good one and an interrupted run still leaves a readable
+file with the frames so far.  A frame's index (``t``, ``h``, ``step``) is written after its data,
+and the file is cut to the frames whose index was written, so it never ends in a half frame.
+While a writer (or a run's checkpoint) owns ``NAME`` it holds a lock on ``NAME.lock``
+(:class:`OutputLock`); a second run refuses before writing anything.  The attribute ``status``
+says how the run ended: complete, interrupted, blew_up or failed (``failure``: the cause).
 """
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import json
 import os
+import secrets
+import stat
 from pathlib import Path
 
 import h5py
@@ -34,19 +44,185 @@ class OutputExistsError(FileExistsError):
     pass
 
 
-class HDF5Writer:
-    """Append frames of a :class:`~sphwarp.simulation.Simulation` to an HDF5 file."""
+class OutputError(OSError):
+    """An output that cannot be claimed or written safely (a link at its lock, an unwritable folder)."""
 
-    def __init__(self, path: str | os.PathLike, sim, force: bool = False):
+
+class OutputBusyError(OutputError):
+    """Another run holds this output's lock."""
+
+
+_NOFOLLOW = os.O_CLOEXEC | getattr(os, "O_NOFOLLOW", 0)
+STATUSES = ("complete", "interrupted", "blew_up", "failed")
+
+
+class OutputLock:
+    """An exclusive claim on the output file ``path``: ``flock`` on ``path.lock`` beside it.
+
+    The lock file is opened without following a symbolic link and must be a plain file; the lock
+    is taken without waiting (:class:`OutputBusyError` if another process holds it).  Its owner
+    removes it on :meth:`release`, while still holding it; a run that opened the removed file
+    notices (its inode is no longer the one at the name) and tries again.  The kernel drops the
+    lock when a process dies, so a stale lock file (after kill -9) blocks no one.
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.name = str(path)
+        target = Path(path)
+        self.path = target.parent.resolve() / target.name
+        self.lock_path = self.path.with_name(self.path.name + ".lock")
+        self.fd = None
+        for _ in range(10):
+            fd = self._open()
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise OutputBusyError(f"another run is writing {self.name}") from None
+            st = os.fstat(fd)
+            try:
+                now = os.stat(self.lock_path, follow_symlinks=False)
+            except FileNotFoundError:
+                now = None
+            if now is not None and (now.st_dev, now.st_ino) == (st.st_dev, st.st_ino):
+                self.fd = fd
+                return
+            os.close(fd)  # its owner removed it after we opened it: take the new one
+        raise OutputBusyError(f"another run is writing {self.name}")
+
+    def _open(self) -> int:
+        try:
+            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | os.O_NONBLOCK | _NOFOLLOW, 0o644)
+        except OSError as e:
+            if e.errno == errno.ELOOP:
+                raise OutputError(
+                    f"lock file {str(self.lock_path)!r} is a symbolic link: not following it"
+                ) from None
+            raise OutputError(f"cannot create lock file {str(self.lock_path)!r}: {e.strerror}") from None
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise OutputError(f"lock file {str(self.lock_path)!r} is not a plain file")
+        return fd
+
+    @property
+    def held(self) -> bool:
+        return self.fd is not None
+
+    def release(self) -> None:
+        """Remove the lock file and drop the lock (idempotent)."""
+        if self.fd is None:
+            return
+        try:
+            os.unlink(self.lock_path)
+        except FileNotFoundError:
+            pass
+        os.close(self.fd)
+        self.fd = None
+
+
+def exclusive_temp(target: str | os.PathLike) -> tuple[Path, int]:
+    """A new, empty file ``.NAME.<pid>.<random>.part`` beside ``target`` and its open descriptor.
+
+    Created with O_EXCL (so never through a link planted at the name); :class:`OutputError` if
+    the folder is not writable."""
+    target = Path(target)
+    for _ in range(100):
+        tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(6)}.part")
+        try:
+            return tmp, os.open(tmp, os.O_RDWR | os.O_CREAT | os.O_EXCL | _NOFOLLOW, 0o644)
+        except FileExistsError:
+            continue
+        except OSError as e:
+            folder = str(target.parent)
+            raise OutputError(f"cannot write in folder {folder!r}: {e.strerror}") from None
+    raise OutputError(f"cannot create a temporary file beside {str(target)!r}")
+
+
+def _discard(tmp: Path | None) -> None:
+    if tmp is not None:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+
+
+def _h5_create(tmp: Path, fd: int) -> h5py.File:
+    """Open the exclusively created ``tmp`` (descriptor ``fd``) as a new HDF5 file, checking that
+    HDF5 opened that very file (not one put at its name since)."""
+    try:
+        f = h5py.File(tmp, "w")
+        mine, theirs = os.fstat(fd), os.fstat(f.id.get_vfd_handle())
+        if (mine.st_dev, mine.st_ino) != (theirs.st_dev, theirs.st_ino):
+            f.close()
+            raise OutputError(f"temporary file {str(tmp)!r} was replaced while being opened")
+        return f
+    finally:
+        os.close(fd)
+
+
+def claim(path: str | os.PathLike, force: bool = False) -> OutputLock:
+    """Lock the output ``path`` for this process and check that it may be written: it does not
+    exist (unless ``force``) and its folder is writable.  Nothing is written but the lock file."""
+    lock = OutputLock(path)
+    try:
+        p = Path(path)
+        if p.is_dir():
+            raise OutputError(f"output {str(p)!r} is a folder")
+        if os.path.lexists(p) and not force:
+            raise OutputExistsError(f"output file {str(p)!r} exists: pass --force to overwrite it")
+        tmp, fd = exclusive_temp(p)  # the folder is writable
+        os.close(fd)
+        _discard(tmp)
+    except BaseException:
+        lock.release()
+        raise
+    return lock
+
+
+def claim_run_file(path: str | os.PathLike, force: bool = False) -> list[OutputLock]:
+    """The locks of a run file and of its XDMF companion (see :func:`claim`)."""
+    locks = [claim(path, force)]
+    try:
+        locks.append(claim(Path(path).with_suffix(".xdmf"), force=True))
+    except BaseException:
+        locks[0].release()
+        raise
+    return locks
+
+
+def one_line(e: BaseException) -> str:
+    """An exception as one line: its message with newlines folded (its type if it has none)."""
+    return " ".join(str(e).split()) or type(e).__name__
+
+
+class HDF5Writer:
+    """Append frames of a :class:`~sphwarp.simulation.Simulation` to an HDF5 file.
+
+    ``locks``: the :func:`claim_run_file` locks if the caller took them already (the writer then
+    owns them); by default the writer takes them itself."""
+
+    def __init__(self, path: str | os.PathLike, sim, force: bool = False, locks: list | None = None):
         self.path = Path(path)
-        if self.path.exists() and not force:
-            raise OutputExistsError(f"output file {str(self.path)!r} exists: pass --force to overwrite it")
-        if not self.path.parent.exists():
-            raise FileNotFoundError(f"output folder {str(self.path.parent)!r} does not exist")
-        self.part = self.path.with_name(self.path.name + ".part")
+        self.part = None
+        self.locks = locks or []
+        try:
+            if not self.path.parent.exists():
+                raise FileNotFoundError(f"output folder {str(self.path.parent)!r} does not exist")
+            if not locks:
+                self.locks = claim_run_file(self.path, force)
+            self.part, fd = exclusive_temp(self.path)
+            self.f = _h5_create(self.part, fd)
+            self._create(sim)
+        except BaseException:
+            if getattr(self, "f", None) is not None and self.f.id.valid:
+                self.f.close()
+            self._release()
+            raise
+
+    def _create(self, sim) -> None:
         self.sim = sim
         n, d = sim.n, sim.dim
-        f = self.f = h5py.File(self.part, "w")
+        f = self.f
         c = sim.config
         f.attrs.update(
             scene=c.scene,
@@ -56,6 +232,7 @@ class HDF5Writer:
             dim=d,
             n=n,
             units=c.units,
+            status="running",
             complete=False,
             interrupted=False,
         )
@@ -81,45 +258,88 @@ class HDF5Writer:
                 f.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape), dtype="f8")
             f["rigid_x"].attrs["units"] = "length (the scene's units)"
             f["rigid_angle"].attrs["units"] = "rad, counter-clockwise"
-        self.frames = 0
+        self.frames = 0  # frames whose index is written (a write cut short counts for nothing)
+        self.last_step = None
+
+    def _frame_datasets(self) -> tuple[str, ...]:
+        return (*self.fields, *self.rigid, "h", "t", "step")
 
     def write(self, sim=None) -> None:
-        """Append the current state as one frame and flush it to disk."""
+        """Append the current state as one frame and flush it to disk.
+
+        The frame's data go first, its index (t, h, then step) last: until ``step`` has the new
+        row the frame does not count, and :meth:`close` cuts any such rest away."""
         sim = sim or self.sim
-        if self.frames and self.f["step"][-1] == sim.step_count:
+        if self.frames and self.last_step == sim.step_count:
             return  # this step is written already
         data = {"x": sim.positions(), "v": sim.velocities(), "rho": sim.densities(), "p": sim.pressures()}
         if "S" in self.fields:
             data["S"] = sim.stresses()
-        k = self.frames
         if self.rigid:
             r = sim.rigid
             data.update(rigid_x=r.q[:, :2], rigid_v=r.u[:, :2], rigid_angle=r.q[:, 2], rigid_omega=r.u[:, 2])
-        for name in ("t", "step", "h", *self.fields, *self.rigid):
-            self.f[name].resize(k + 1, axis=0)
-        self.f["t"][k] = sim.t
-        self.f["step"][k] = sim.step_count
-        self.f["h"][k] = sim.h
-        for name, arr in data.items():
-            self.f[name][k] = arr
-        self.frames += 1
+        data.update(h=sim.h, t=sim.t, step=sim.step_count)
+        k = self.frames
+        for name, value in data.items():
+            ds = self.f[name]
+            ds.resize(k + 1, axis=0)
+            ds[k] = value
         self.f.flush()
+        self.frames = k + 1
+        self.last_step = sim.step_count
 
-    def close(self, complete: bool = True, interrupted: bool = False) -> Path:
-        """Finish the file (rename from .part) and write the XDMF beside it."""
-        self.f.attrs["complete"] = complete
-        self.f.attrs["interrupted"] = interrupted
-        self.f.close()
-        os.replace(self.part, self.path)
-        write_xdmf(self.path)
+    def close(
+        self,
+        complete: bool = True,
+        interrupted: bool = False,
+        status: str | None = None,
+        failure: str | None = None,
+    ) -> Path:
+        """Finish the file (cut to its whole frames, status attributes), put it in place of the
+        target atomically and write the XDMF beside it; then drop the locks.
+
+        ``status``: one of :data:`STATUSES` (default from ``complete`` and ``interrupted``);
+        ``failure``: the cause, one line, for blew_up and failed."""
+        if status is None:
+            status = "complete" if complete else "interrupted" if interrupted else "failed"
+        if status not in STATUSES:
+            raise ValueError(f"status {status!r}: expected one of {', '.join(STATUSES)}")
+        try:
+            for name in self._frame_datasets():
+                if self.f[name].shape[0] != self.frames:
+                    self.f[name].resize(self.frames, axis=0)
+            self.f.attrs.update(
+                status=status, complete=status == "complete", interrupted=status == "interrupted"
+            )
+            if failure:
+                self.f.attrs["failure"] = failure
+            self.f.close()
+            os.replace(self.part, self.path)
+            self.part = None
+            write_xdmf(self.path)
+        finally:
+            if self.f.id.valid:
+                self.f.close()
+            self._release()
         return self.path
+
+    def _release(self) -> None:
+        _discard(self.part)
+        self.part = None
+        for lock in self.locks:
+            lock.release()
 
     def __enter__(self):
         return self
 
     def __exit__(self, exc_type, exc, tb):
         if self.f.id.valid:
-            self.close(complete=exc_type is None, interrupted=exc_type is KeyboardInterrupt)
+            if exc_type is None:
+                self.close(status="complete")
+            elif issubclass(exc_type, KeyboardInterrupt):
+                self.close(status="interrupted")
+            else:
+                self.close(status="failed", failure=one_line(exc))
         return False
 
 
@@ -189,9 +409,14 @@ def write_xdmf(path: str | os.PathLike) -> Path:
         + "\n</Grid></Domain></Xdmf>\n"
     )
     out = path.with_suffix(".xdmf")
-    tmp = out.with_name(out.name + ".part")
-    tmp.write_text(xml)
-    os.replace(tmp, out)
+    tmp, fd = exclusive_temp(out)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(xml)
+        os.replace(tmp, out)
+    except BaseException:
+        _discard(tmp)
+        raise
     return out
 
 
@@ -199,7 +424,9 @@ CHECKPOINT_KIND = "sphwarp-checkpoint"
 
 
 def write_checkpoint(path: str | os.PathLike, sim) -> Path:
-    """Everything needed to resume ``sim`` bit for bit, written atomically (temp name + rename).
+    """Everything needed to resume ``sim`` bit for bit, written atomically: into an exclusive
+    temporary file (:func:`exclusive_temp`) that then replaces ``path``; a write cut short leaves
+    the previous checkpoint as it was.
 
     The file holds the resolved config, the device arrays in their internal (cell-sorted) order,
     the integrator's start-of-step derivatives where they carry over, the neighbour list, and
@@ -208,8 +435,18 @@ def write_checkpoint(path: str | os.PathLike, sim) -> Path:
     """
     path = Path(path)
     arrays, scalars = sim.snapshot()
-    tmp = path.with_name(path.name + ".part")
-    with h5py.File(tmp, "w") as f:
+    tmp, fd = exclusive_temp(path)
+    try:
+        _write_checkpoint(_h5_create(tmp, fd), sim, arrays, scalars)
+        os.replace(tmp, path)
+    except BaseException:
+        _discard(tmp)
+        raise
+    return path
+
+
+def _write_checkpoint(f: h5py.File, sim, arrays: dict, scalars: dict) -> None:
+    with f:
         f.attrs.update(
             kind=CHECKPOINT_KIND,
             scene=sim.config.scene,
@@ -224,8 +461,6 @@ def write_checkpoint(path: str | os.PathLike, sim) -> Path:
             g.attrs[k] = v
         for k, a in arrays.items():
             g.create_dataset(k, data=a)
-    os.replace(tmp, path)
-    return path
 
 
 def read_checkpoint(path: str | os.PathLike) -> tuple[dict, str, dict, dict]:
