@@ -242,8 +242,28 @@ def _output_path(path: str, force: bool, what: str) -> Path:
     return out
 
 
-def _run_setup(args):
-    """Validate every option of `run` and build the simulation, before any file is touched."""
+def _claim_outputs(out: Path | None, ckpt: Path | None, force: bool, stack) -> tuple[list, object]:
+    """Lock the run file (and its .xdmf) and the checkpoint for this run, or refuse (exit 2) if
+    another run holds one, a lock file is a link, a folder is not writable or OUT exists (without
+    --force).  The locks are dropped when ``stack`` closes (the writer drops its own first)."""
+    from sphwarp.io import OutputError, OutputExistsError, claim, claim_run_file
+
+    try:
+        out_locks = claim_run_file(out, force) if out else []
+        for lock in out_locks:
+            stack.callback(lock.release)
+        ckpt_lock = claim(ckpt, force=True) if ckpt else None
+        if ckpt_lock:
+            stack.callback(ckpt_lock.release)
+    except (OutputError, OutputExistsError) as e:
+        raise UsageError(str(e)) from None
+    return out_locks, ckpt_lock
+
+
+def _run_setup(args, stack):
+    """Validate every option of `run`, claim its output files (:func:`_claim_outputs`) and build
+    the simulation, before anything but the lock files is written.  Returns (sim, out, ckpt,
+    the run file's locks)."""
     from sphwarp.config import config_from_dict
     from sphwarp.io import read_checkpoint
     from sphwarp.simulation import Simulation
@@ -274,6 +294,7 @@ def _run_setup(args):
         if out and ckpt.resolve() == out.resolve():
             raise UsageError("--checkpoint must differ from --out")
     _check_device(args.device)
+    out_locks, _ = _claim_outputs(out, ckpt, args.force, stack)
     try:
         sim = Simulation(config, device=args.device)
     except (MemoryError, RuntimeError) as e:  # e.g. more particles than the device holds
@@ -292,21 +313,41 @@ def _run_setup(args):
         )
     if args.t_end is not None and args.t_end <= sim.t:
         raise UsageError(f"--t-end {args.t_end:g} is not after the restart time {sim.t:g}")
-    return sim, out, ckpt
+    return sim, out, ckpt, out_locks
 
 
 def cmd_run(args) -> int:
+    """`run`: SIGINT and SIGTERM stop it between steps (:class:`~sphwarp.ui.progress.StopSignals`)
+    with the frames so far and a checkpoint of the last whole step (exit 130); a blow-up exits 3, any
+    other failure 1 with one line ``sphwarp: error: ...``; the file's ``status`` says which."""
     if args.view:
         return _run_view(args)
-    import signal
+    from contextlib import ExitStack
 
-    from sphwarp.io import HDF5Writer, write_checkpoint
+    from sphwarp.ui.progress import StopSignals
+
+    with StopSignals(immediate=True) as stop, ExitStack() as stack:
+        sim, out, ckpt, out_locks = _run_setup(args, stack)
+        if stop.requested:  # a signal that a library swallowed while setting up
+            raise KeyboardInterrupt
+        stop.immediate = False
+        return _run_steps(args, sim, out, ckpt, out_locks, stop)
+
+
+class _WriteError(Exception):
+    """A failure of the run's own writes, with the cause as its one-line message."""
+
+
+def _run_steps(args, sim, out, ckpt, out_locks, stop) -> int:
+    from sphwarp.io import HDF5Writer, one_line, write_checkpoint
     from sphwarp.simulation import SimulationError
     from sphwarp.ui.progress import Progress
 
-    sim, out, ckpt = _run_setup(args)
     config = sim.config
-    writer = HDF5Writer(out, sim, force=args.force) if out else None
+    try:
+        writer = HDF5Writer(out, sim, force=args.force, locks=out_locks) if out else None
+    except OSError as e:
+        raise UsageError(one_line(e)) from None
     bar = Progress(f"{config.scene} ({sim.n} particles, {sim.device})")
     start = f" from t = {sim.t:.6g} (step {sim.step_count})" if args.restart else ""
     print(
@@ -315,18 +356,29 @@ def cmd_run(args) -> int:
         file=sys.stderr,
     )
     every = args.every or 50
+    first_step = sim.step_count
+
+    def checkpoint(s):
+        try:
+            return write_checkpoint(ckpt, s)
+        except OSError as e:
+            raise _WriteError(f"cannot write checkpoint {str(ckpt)!r}: {one_line(e)}") from e
 
     def on_frame(s) -> None:
-        if writer and (s.step_count - first_step) % every == 0:
-            writer.write(s)
-        if ckpt and s.step_count != first_step and (s.step_count - first_step) % args.checkpoint_every == 0:
-            write_checkpoint(ckpt, s)
+        with stop.deferred():
+            if writer and (s.step_count - first_step) % every == 0:
+                writer.write(s)
+            if (
+                ckpt
+                and s.step_count != first_step
+                and (s.step_count - first_step) % args.checkpoint_every == 0
+            ):
+                checkpoint(s)
 
-    def on_term(signum, frame):
-        raise KeyboardInterrupt
+    def on_step(s, fraction) -> None:
+        bar(s, fraction)
+        stop.check()  # between two steps: a signal stops the run here
 
-    first_step = sim.step_count
-    previous = signal.signal(signal.SIGTERM, on_term)
     status, failure = "complete", None
     try:
         t_end = args.t_end
@@ -335,25 +387,43 @@ def cmd_run(args) -> int:
         period = (
             math.gcd(every, args.checkpoint_every) if ckpt and writer else (args.checkpoint_every or every)
         )
-        sim.run(t_end=t_end, steps=args.steps, every=period, callback=on_frame, progress=bar)
+        sim.run(t_end=t_end, steps=args.steps, every=period, callback=on_frame, progress=on_step)
     except KeyboardInterrupt:
         status = "interrupted"
     except SimulationError as e:
+        status, failure = "blew_up", str(e)
+    except _WriteError as e:
         status, failure = "failed", str(e)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    except Exception as e:  # any other failure: one line, and the file says so
+        status, failure = "failed", f"{type(e).__name__}: {one_line(e)}"
+    with stop.deferred():  # a second signal waits for these last writes (a frame, a checkpoint)
         bar.close()
+        # the last state reached (after a blow-up: the last good one), unless it may be mid-step
+        whole = status != "failed" and not stop.torn
         if writer:
-            writer.write()  # the last state reached (after a blow-up: the last good one)
-            if failure:
-                writer.f.attrs["failure"] = failure
-            path = writer.close(complete=status == "complete", interrupted=status == "interrupted")
-            print(f"wrote {path} ({writer.frames} frames) and {path.with_suffix('.xdmf')}", file=sys.stderr)
-        if ckpt:
-            print(f"wrote checkpoint {write_checkpoint(ckpt, sim)} at step {sim.step_count}", file=sys.stderr)
-    if failure:
+            try:
+                if whole:
+                    writer.write()
+            except Exception as e:
+                status, failure, whole = "failed", f"cannot write {str(out)!r}: {one_line(e)}", False
+            try:
+                path = writer.close(status=status, failure=failure)
+                print(
+                    f"wrote {path} ({writer.frames} frames) and {path.with_suffix('.xdmf')}", file=sys.stderr
+                )
+            except Exception as e:
+                status, failure = "failed", f"cannot finish {str(out)!r}: {one_line(e)}"
+        if ckpt and whole:
+            try:
+                print(f"wrote checkpoint {checkpoint(sim)} at step {sim.step_count}", file=sys.stderr)
+            except _WriteError as e:
+                status, failure = "failed", str(e)
+    if status == "blew_up":
         print(f"sphwarp: {failure}", file=sys.stderr)
         return 3
+    if status == "failed":
+        print(f"sphwarp: error: {failure}", file=sys.stderr)
+        return 1
     print(
         f"done: t = {sim.t:.6g}, {sim.step_count} steps"
         + (" (interrupted)" if status == "interrupted" else "")
@@ -363,16 +433,23 @@ def cmd_run(args) -> int:
 
 def _run_view(args, sim=None) -> int:
     """`run --view` / `view SCENE`: the live viewer; Ctrl-C stops it (and closes --out)."""
-    from sphwarp.io import HDF5Writer
-    from sphwarp.ui.viewer import Viewer
+    from contextlib import ExitStack
 
     if getattr(args, "checkpoint_every", None) or getattr(args, "restart", None):
         raise UsageError("--view does not combine with --checkpoint-every or --restart")
-    if sim is None:
-        sim, out, _ = _run_setup(args)
-    else:
-        out = None
-    writer = HDF5Writer(out, sim, force=args.force) if out else None
+    with ExitStack() as stack:  # the output's locks, should the writer not take them over
+        if sim is None:
+            sim, out, _, out_locks = _run_setup(args, stack)
+        else:
+            out, out_locks = None, None
+        return _view_sim(args, sim, out, out_locks)
+
+
+def _view_sim(args, sim, out, out_locks) -> int:
+    from sphwarp.io import HDF5Writer
+    from sphwarp.ui.viewer import Viewer
+
+    writer = HDF5Writer(out, sim, force=args.force, locks=out_locks) if out else None
     pause_at_step = getattr(args, "steps", None)
     pause_at_t = None if pause_at_step else (getattr(args, "t_end", None) or sim.config.t_end)
     try:

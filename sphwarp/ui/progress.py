@@ -1,9 +1,12 @@
-"""A small terminal progress bar (stderr, only on a TTY)."""
+"""A small terminal progress bar (stderr, only on a TTY), and SIGINT/SIGTERM as a request to stop."""
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 import time
+from contextlib import contextmanager
 
 
 class Progress:
@@ -40,3 +43,63 @@ class Progress:
         if self.enabled:
             self.stream.write("\n")
             self.stream.flush()
+
+
+class StopSignals:
+    """While entered: SIGINT and SIGTERM ask the run to stop between two steps.
+
+    The first signal only sets a flag, which :meth:`check` (called between steps) turns into
+    KeyboardInterrupt, so a frame or checkpoint is never cut short and the state is a whole step.
+    A second signal raises at once (``torn``: the state may be mid-step), except inside
+    :meth:`deferred` (a write), where it waits for the block's end.  With ``immediate`` (set up,
+    before anything is written) the first signal raises at once.  Outside the main thread the
+    handlers are left alone.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self, immediate: bool = False):
+        self.count = 0
+        self.torn = False
+        self.immediate = immediate
+        self._depth = 0
+        self._previous: dict = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._previous = {s: signal.signal(s, self._on_signal) for s in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc):
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+        self._previous = {}
+        return False
+
+    def _on_signal(self, signum, frame) -> None:
+        self.count += 1
+        if self._depth:
+            return
+        if self.immediate:
+            raise KeyboardInterrupt
+        if self.count > 1:
+            self.torn = True
+            raise KeyboardInterrupt
+
+    @property
+    def requested(self) -> bool:
+        return self.count > 0
+
+    def check(self) -> None:
+        """Between steps: KeyboardInterrupt if a signal came."""
+        if self.count:
+            raise KeyboardInterrupt
+
+    @contextmanager
+    def deferred(self):
+        """A block (a write) that no signal cuts short."""
+        self._depth += 1
+        try:
+            yield
+        finally:
+            self._depth -= 1

@@ -136,7 +136,6 @@ def test_kill_9_leaves_a_checkpoint_that_restarts(tmp_path):
 def test_signal_mid_run_leaves_a_valid_file(tmp_path, sig):
     """A real Ctrl-C or SIGTERM to `sphwarp run`: exit 130, a readable file with the frames so far."""
     out = tmp_path / "cut.h5"
-    part = tmp_path / "cut.h5.part"
     cmd = [sys.executable, "-m", "sphwarp", "run", "disk", "--steps", "100000", "--every", "5"]
     proc = subprocess.Popen(
         [*cmd, "--out", str(out)], stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint
@@ -145,10 +144,10 @@ def test_signal_mid_run_leaves_a_valid_file(tmp_path, sig):
     frames = 0
     while time.time() < deadline and frames < 3:
         time.sleep(0.2)
-        if part.exists():
+        for part in tmp_path.glob(".cut.h5.*.part"):  # the writer's temporary file
             try:
                 with h5py.File(part, "r", locking=False) as f:
-                    frames = f["t"].shape[0]
+                    frames = f["step"].shape[0]
             except (OSError, KeyError):
                 pass
     assert frames >= 3, "the run did not start writing frames"
@@ -157,7 +156,7 @@ def test_signal_mid_run_leaves_a_valid_file(tmp_path, sig):
     assert proc.returncode == 130, err
     assert "Traceback" not in err
     d = read_run(out)
-    assert not part.exists()
+    assert not list(tmp_path.glob("*.part")) and not list(tmp_path.glob("*.lock"))
     assert d["attrs"]["interrupted"] and not d["attrs"]["complete"]
     assert len(d["t"]) >= 3 and np.all(np.diff(d["step"]) > 0) and np.all(np.isfinite(d["x"]))
 
