@@ -52,7 +52,8 @@ class StopSignals:
     KeyboardInterrupt, so a frame or checkpoint is never cut short and the state is a whole step.
     A second signal raises at once (``torn``: the state may be mid-step), except inside
     :meth:`deferred` (a write), where it waits for the block's end.  With ``immediate`` (set up,
-    before anything is written) the first signal raises at once.  Outside the main thread the
+    before anything is written) the first signal raises at once.  Once a signal came, leaving
+    ignores SIGINT and SIGTERM (the process is exiting with 130).  Outside the main thread the
     handlers are left alone.
     """
 
@@ -71,6 +72,13 @@ class StopSignals:
         return self
 
     def __exit__(self, *exc):
+        if self.count and self._previous:
+            # the process is on its way out (exit 130): ignore further signals, also through the
+            # interpreter's shutdown (which puts SIG_DFL back in place of Python handlers, not of
+            # SIG_IGN), so that one more cannot kill it and turn its status into "killed"
+            for s in self._previous:
+                signal.signal(s, signal.SIG_IGN)
+            return False
         for s, handler in self._previous.items():
             signal.signal(s, handler)
         self._previous = {}

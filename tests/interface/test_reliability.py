@@ -76,6 +76,7 @@ def test_blow_up_stops_with_exit_3_and_last_good_state(tmp_path, capsys):
     assert np.all(np.isfinite(d["x"])) and np.all(np.isfinite(d["v"])) and np.all(np.isfinite(d["rho"]))
     assert d["step"][-1] == d["step"][-2] + 1  # the last frame is the step before the failure
     assert "blow-up" in d["attrs"]["failure"] and not d["attrs"]["complete"]
+    assert d["attrs"]["status"] == "blew_up"
 
 
 def test_blow_up_detection_names_the_cause(device):
