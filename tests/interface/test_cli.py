@@ -59,7 +59,7 @@ def test_bad_input_is_one_line_exit_2(argv, needle, capsys, tmp_path):
     assert code == 2
     assert len(err) == 1 and err[0].startswith("sphwarp: error:"), err
     assert needle in err[0]
-    assert not out.exists() and not (tmp_path / "o.h5.part").exists()
+    assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.endswith((".part", ".lock"))]
 
 
 def test_bad_toml_files(tmp_path, capsys):

@@ -13,7 +13,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -329,7 +328,7 @@ def test_sigint_leaves_valid_file(tmp_path):
     run = read_run(out)
     assert len(run["t"]) >= 2 and run["x"].shape[1:] == (1976, 2)
     assert np.all(np.diff(run["step"]) > 0)
-    assert not Path(str(out) + ".part").exists()
+    assert not [p for p in out.parent.iterdir() if p.name.endswith((".part", ".lock"))]
 
 
 @needs_browser

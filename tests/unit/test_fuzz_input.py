@@ -79,7 +79,7 @@ def _assert_rejected(argv: list[str], out: Path) -> None:
     assert code == 2, (argv, err)
     assert len(err) == 1 and err[0].startswith("sphwarp: error:"), (argv, err)
     assert "Traceback" not in err[0]
-    assert not out.exists() and not out.with_name(out.name + ".part").exists()
+    assert not out.exists() and not [p for p in out.parent.iterdir() if p.name.endswith((".part", ".lock"))]
 
 
 FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -66,7 +66,7 @@ def test_interrupted_run_leaves_readable_file(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         with HDF5Writer(path, sim) as w:
             sim.run(steps=10, every=2, callback=lambda s: (w.write(s), stop(s)))
-    assert path.exists() and not path.with_name("int.h5.part").exists()
+    assert path.exists() and not [p for p in path.parent.iterdir() if p.name.endswith((".part", ".lock"))]
     d = read_run(path)
     assert list(d["step"]) == [0, 2, 4]
     assert not d["attrs"]["complete"] and d["attrs"]["interrupted"]
