@@ -20,8 +20,9 @@ import sphwarp.checkpoint as checkpoint
 from sphwarp.config import Config, load_scene
 from sphwarp.core import integrators
 from sphwarp.core.evaluation import Physics, RightHandSide
+from sphwarp.core.graphs import StepGraphs, arrangement
 from sphwarp.core.health import HealthCheck, SimulationError
-from sphwarp.core.passes import Features
+from sphwarp.core.passes import Features, UncapturableError
 from sphwarp.core.rigid import RigidBodies, update_body_maps
 from sphwarp.core.state import DeviceState
 from sphwarp.core.system import ParticleSystem
@@ -71,6 +72,7 @@ class Simulation:
         half_lists: bool | None = None,
         block_dim: int = 256,
         threads: int | None = None,
+        graphs: bool | None = None,
     ):
         self.config = config
         self.device = wp.get_device(device or default_device())
@@ -104,6 +106,9 @@ class Simulation:
         self.integrator = integrators.make_integrator(config.integrator, config.pc_evals)
         self.health = HealthCheck(p.x, p.v, config.h, config.c0, config.rho0, self.device)
         self.check_every = 1  # blow-up detection every step (0: off)
+        # steps replayed from captured graphs: on the CPU (on a GPU not yet measured)
+        use_graphs = self.device.is_cpu if graphs is None else bool(graphs)
+        self.graphs = StepGraphs(self.device) if use_graphs else None
         self.last_dt = 0.0
         self.reset()
         self.dt_limit0 = self.dt_limit()
@@ -307,17 +312,62 @@ class Simulation:
             if self.sort_every and self.step_count % self.sort_every == 0:
                 self.sort_by_cell()
             h = dt if dt is not None else self.stable_dt()
-            self.derivatives_valid = self.integrator.step(self.system, h, self.derivatives_valid)
-            self.system.place_rigid()  # the integrator moved them as if free
+            replayed = self._replay_step(h)
+            if not replayed:
+                self.derivatives_valid = self.integrator.step(self.system, h, self.derivatives_valid)
+                self.system.place_rigid()  # the integrator moved them as if free
             self.t += h
             self.step_count += 1
             self.last_dt = h
             if self.check_every and self.step_count % self.check_every == 0:
                 try:
-                    self.check_health()
+                    if replayed:  # the graph ran the check's passes: read their answer
+                        self.health.verdict(self.state, self.step_count, self.t, h, self.dt_limit0)
+                    else:
+                        self.check_health()
                 except SimulationError:
                     self.rollback()  # leave the last good state in place
                     raise
+
+    def _replay_step(self, h: float) -> bool:
+        """One step replayed from a captured graph (:mod:`sphwarp.core.graphs`) where this scene
+        allows it: a fixed dt, no rigid bodies, h not following the spacing, a valid Verlet list
+        and an integrator that evaluates afresh every step.  False where it did not step."""
+        c, nl = self.config, self.nlist
+        if (
+            self.graphs is None
+            or c.dt is None
+            or h != c.dt
+            or self.rigid is not None
+            or self.rhs.phys.follow
+            or not self.rhs.phys.verlet
+            or self.integrator.evals != 2
+            or self.derivatives_valid
+            or nl.tolerance2(2.0 * self.h) is None
+        ):
+            return False
+        rhs = self.rhs
+        key = (arrangement(self.state, nl, self.rhs.rows), h, self.h, self.dp, self.eps, nl.capacity)
+
+        def record() -> None:
+            rhs.capturing = rhs.split.capturing = True
+            try:
+                if self.integrator.step(self.system, h, False):
+                    raise UncapturableError("the integrator carries derivatives over")
+                self.health.launch(self.state)
+            finally:
+                rhs.capturing = rhs.split.capturing = False
+
+        if not self.graphs.run(key, self.state, record):
+            return False
+        if nl.moved_flag.numpy()[0]:
+            # The list went stale during the step: take it back and let the plain step redo it,
+            # checking (and rebuilding) at the same evaluations as it always does.
+            self.system.restore_start()
+            nl.moved_flag.zero_()
+            self.graphs.takebacks += 1
+            return False
+        return True
 
     def check_health(self) -> None:
         """Raise :class:`SimulationError` if the state is not sane (:class:`HealthCheck`)."""

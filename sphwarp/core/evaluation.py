@@ -106,6 +106,8 @@ class RightHandSide:
         self.half_lists = self.device.is_cpu if half_lists is None else bool(half_lists)
         # pair passes launched before the list check's answer (evaluate); pays where launches are async
         self.speculate = self.device.is_cuda
+        # while a step is captured into a graph (sphwarp.core.graphs): no host reads, no rebuild
+        self.capturing = False
         self.mat = material(phys.rho0, phys.c0, phys.gamma)
         self.g = wp.vec3(*(list(phys.g) + [0.0] * (3 - phys.dim)))
         self._eos = eos_kernel(phys.eos, phys.boundary)
@@ -179,12 +181,12 @@ class RightHandSide:
         # never waits for the host); if a particle has moved too far, the list is rebuilt and
         # they run again, overwriting every output.  The CPU reads the answer first.
         speculate = limit2 is not None and self.speculate
-        if limit2 is not None:
+        if limit2 is not None and not self.capturing:  # a captured step reads the flag after replay
             nl.request()
             if not speculate and nl.moved():
                 nl.rebuild(x, support)
         self.pair_passes(x, v, F, D, W, S, dS)
-        if speculate and nl.moved():
+        if speculate and not self.capturing and nl.moved():
             nl.rebuild(x, support)
             self.pair_passes(x, v, F, D, W, S, dS)
         if self.rigid is not None:

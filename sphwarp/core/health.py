@@ -71,12 +71,21 @@ class HealthCheck:
         """Raise :class:`SimulationError` naming the cause, particle, step and time if the state
         is not sane; ``dt`` (the last step) and ``dt_bound`` (the stable bound at the start) go
         into the message."""
+        self.launch(state)
+        self.verdict(state, step, t, dt, dt_bound)
+
+    def launch(self, state: DeviceState) -> None:
+        """The check's device passes alone (they can be part of a captured step)."""
         self._bad.fill_(self.n)
         lo, hi = self.rho_range
         inputs = [state.x, state.v, state.rho, lo, hi, self.vmax, self.lo, self.hi, self._bad]
         wp.launch(_health, self.n, inputs=inputs, device=state.device)
         if state.solid:  # on the device: copying S to the host was most of a 4M-particle GPU step
             wp.launch(_health_stress, self.n, inputs=[state.S, self._bad], device=state.device)
+
+    def verdict(self, state: DeviceState, step: int, t: float, dt: float, dt_bound: float) -> None:
+        """Read the result of :meth:`launch` (see :meth:`check`)."""
+        lo, hi = self.rho_range
         bad = self._bad.numpy()
         if np.all(bad >= self.n):
             return

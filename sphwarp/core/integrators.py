@@ -14,9 +14,9 @@ XSPH (``move`` adds the correction), else the velocity itself.
 hold the right-hand side at the current state, and returns whether they do after the step.
 """
 
-from __future__ import annotations
 
-from typing import Any, Protocol
+from functools import cache
+from typing import Protocol
 
 import numpy as np
 import warp as wp
@@ -24,17 +24,26 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 
-@wp.kernel
-def _lincomb(
-    out: wp.array(dtype=Any),
-    a: wp.array(dtype=Any),
-    b: wp.array(dtype=Any),
-    cb: float,
-    c: wp.array(dtype=Any),
-    cc: float,
-):
-    i = wp.tid()
-    out[i] = a[i] + cb * b[i] + cc * c[i]
+@cache
+def _lincomb_kernel(dtype):
+    """out = a + cb b + cc c for arrays of ``dtype``: one concrete kernel per type, not one generic
+    kernel (Warp 1.19's CPU graph capture replays a generic kernel's overloads with one of them).
+    The annotations must name ``dtype`` when the kernel is defined: this module therefore has no
+    ``from __future__ import annotations``."""
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def lincomb_kernel(
+        out: wp.array(dtype=dtype),
+        a: wp.array(dtype=dtype),
+        b: wp.array(dtype=dtype),
+        cb: float,
+        c: wp.array(dtype=dtype),
+        cc: float,
+    ):
+        i = wp.tid()
+        out[i] = a[i] + cb * b[i] + cc * c[i]
+
+    return lincomb_kernel
 
 
 @wp.func
@@ -79,7 +88,8 @@ def lincomb(out, a, b, cb: float, c, cc: float) -> None:
     if isinstance(out, np.ndarray):  # a rigid body's generalised coordinates (float64, host)
         out[...] = a + cb * b + cc * c
         return
-    wp.launch(_lincomb, dim=out.shape[0], inputs=[out, a, b, float(cb), c, float(cc)], device=out.device)
+    kernel = _lincomb_kernel(out.dtype)
+    wp.launch(kernel, dim=out.shape[0], inputs=[out, a, b, float(cb), c, float(cc)], device=out.device)
 
 
 def move(out, out_c, x, x_c, v, dv, cv: float, f, cf: float) -> None:

@@ -158,6 +158,10 @@ def material(rho0: float, c0: float, gamma: float) -> Material:
 # -- running a pass over the particles -----------------------------------------------------------
 
 
+class UncapturableError(RuntimeError):
+    """A step cannot be captured into a graph as it stands (e.g. a pass would split over threads)."""
+
+
 class Split:
     """Launches over the particles, split over CPU threads when there are several and it pays.
 
@@ -187,6 +191,7 @@ class Split:
         self.device = device
         self.block_dim = block_dim  # CUDA threads per block of the pair loops
         self.auto = threads is None
+        self.capturing = False  # a step is being captured into a graph (sphwarp.core.graphs)
         if threads is None:
             threads = min(os.cpu_count() or 1, 8)
         self.threads = threads if device.is_cpu else 1
@@ -210,6 +215,8 @@ class Split:
         if not self.splits(work_ns):
             launch(0, b[-1], 0)
             return
+        if self.capturing:  # launches from several threads cannot be recorded in one order
+            raise UncapturableError("a pass splits over CPU threads")
         # ranges 1.. on the pool, range 0 on the calling thread (one hand-over fewer per pass)
         jobs = [self._pool.submit(launch, b[k], b[k + 1], k) for k in range(1, self.threads)]
         launch(b[0], b[1], 0)

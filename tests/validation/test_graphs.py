@@ -1,0 +1,66 @@
+"""Steps replayed from captured graphs compute bit for bit what plain steps compute.
+
+On the CPU a simulation replays a step from a Warp graph where it can (sphwarp/core/graphs.py):
+fixed dt, no rigid body, h fixed, a valid Verlet list, no pass split over threads.  These runs
+cross cell sorts, list rebuilds and steps taken back because the list went stale mid-step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sphwarp import Simulation, SimulationError
+
+
+def _pair(scene: str, overrides: dict | None = None, **options):
+    return [Simulation.from_scene(scene, overrides, device="cpu", graphs=g, **options) for g in (True, False)]
+
+
+def _same(a: Simulation, b: Simulation) -> None:
+    np.testing.assert_array_equal(a.positions(), b.positions())
+    np.testing.assert_array_equal(a.velocities(), b.velocities())
+    np.testing.assert_array_equal(a.densities(), b.densities())
+    if a.config.solid:
+        np.testing.assert_array_equal(a.stresses(), b.stresses())
+    assert a.t == b.t and a.step_count == b.step_count and a.nlist.builds == b.nlist.builds
+
+
+@pytest.mark.parametrize(
+    ("scene", "overrides", "steps"),
+    [
+        ("disk", {"noise": 0.3, "seed": 2}, 300),
+        ("lattice_1d", {"eps": 0.2}, 200),
+        ("rings", {"r_inner": 1.0, "r_outer": 1.6, "x_centre": 1.7, "dp": 0.1}, 150),
+    ],
+)
+def test_replayed_steps_are_bit_identical(scene, overrides, steps):
+    graphed, plain = _pair(scene, overrides, threads=1)
+    graphed.run(steps=steps)
+    plain.run(steps=steps)
+    _same(graphed, plain)
+    assert graphed.graphs.replays > steps // 2  # most steps were replayed, not stepped plainly
+    assert plain.graphs is None
+
+
+def test_a_stale_list_takes_the_step_back():
+    """A fast flow makes the list go stale inside replayed steps: each is taken back and redone."""
+    graphed, plain = _pair("lattice", {"nx": 12, "ny": 12, "eps": 0.2, "rho_init": 1.02})
+    rng = np.random.default_rng(4)
+    v = 0.3 * rng.standard_normal((graphed.n, 2))
+    for s in (graphed, plain):
+        s.set_state(v=v)
+        s.run(steps=120)
+    _same(graphed, plain)
+    assert graphed.graphs.takebacks > 0
+
+
+def test_blow_up_in_a_replayed_step_is_reported_like_a_plain_one():
+    graphed, plain = _pair("disk", {"dt": 0.05})
+    messages = []
+    for s in (graphed, plain):
+        with pytest.raises(SimulationError) as e:
+            s.run(steps=400)
+        messages.append(str(e.value))
+    assert messages[0] == messages[1]
+    _same(graphed, plain)  # both rolled back to the same last good state
