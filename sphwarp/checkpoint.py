@@ -5,11 +5,36 @@ The arrays are the device state in its internal (cell-sorted) order, the integra
 start-of-step derivatives where they carry over to the next step, the Verlet list, and the rigid
 bodies' generalised coordinates; the scalars t, step, h, dp, eps and the list's bookkeeping.
 Restoring them into a simulation of the same config continues the run bit for bit.
+
+A checkpoint is input from a file and is trusted for nothing: :func:`check_scalars`,
+:func:`layout` and :func:`check_arrays` say what a simulation accepts (names, shapes, dtypes,
+ranges) and :func:`restore` refuses anything else with a :class:`CheckpointError` before it
+touches the simulation, so no kernel ever runs on an index out of range or a non-finite value.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+SCALARS = {  # name -> kind
+    "t": "float",
+    "step_count": "int",
+    "dp": "float",
+    "h": "float",
+    "eps": "float",
+    "derivatives_valid": "bool",
+    "nl_valid": "bool",
+    "nl_radius": "float",
+    "nl_capacity": "int",
+    "nl_builds": "int",
+}
+OPTIONAL = ("xc",)  # checkpoints before the compensated drift have none (restored as 0)
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that this simulation cannot take; the message (one line) says what is wrong."""
 
 
 def snapshot(sim) -> tuple[dict[str, np.ndarray], dict]:
@@ -31,17 +56,133 @@ def snapshot(sim) -> tuple[dict[str, np.ndarray], dict]:
     return arrays, scalars
 
 
+def check_scalars(scalars: dict) -> dict:
+    """The scalars as plain Python values, each of its kind and in range; CheckpointError if not."""
+    missing = sorted(set(SCALARS) - set(scalars))
+    extra = sorted(set(scalars) - set(SCALARS))
+    if missing:
+        raise CheckpointError(f"state scalar {missing[0]} is missing")
+    if extra:
+        raise CheckpointError(f"unexpected state scalar {extra[0]}")
+    out = {}
+    for name, kind in SCALARS.items():
+        v = scalars[name]
+        if np.ndim(v) != 0 or isinstance(v, (str, bytes)):
+            raise CheckpointError(f"state scalar {name} is not a single {kind}")
+        v = v.item() if hasattr(v, "item") else v
+        if kind == "bool":
+            ok = isinstance(v, bool)
+        elif kind == "int":
+            ok = isinstance(v, int) and not isinstance(v, bool)
+        else:
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool)
+            v = float(v) if ok else v
+        if not ok:
+            raise CheckpointError(f"state scalar {name} = {v!r} is not a {kind}")
+        if kind == "float" and not math.isfinite(v):
+            raise CheckpointError(f"state scalar {name} = {v} is not finite")
+        out[name] = v
+    for name in ("h", "dp"):
+        if out[name] <= 0.0:
+            raise CheckpointError(f"state scalar {name} = {out[name]:g} is not positive")
+    for name in ("t", "eps", "nl_radius", "step_count", "nl_capacity", "nl_builds"):
+        if out[name] < 0:
+            raise CheckpointError(f"state scalar {name} = {out[name]:g} is negative")
+    if out["nl_valid"] and out["nl_radius"] <= 0.0:
+        raise CheckpointError("state scalar nl_radius = 0 with a valid neighbour list")
+    return out
+
+
+def _warp_layout(arr) -> tuple[tuple[int, ...], np.dtype]:
+    """(shape, dtype) of a Warp array's NumPy view, without copying it."""
+    import warp as wp
+
+    scalar = getattr(arr.dtype, "_wp_scalar_type_", arr.dtype)
+    inner = tuple(getattr(arr.dtype, "_shape_", ()))
+    return tuple(arr.shape) + inner, np.dtype(wp.dtype_to_numpy(scalar))
+
+
+def layout(sim, scalars: dict) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """name -> (shape, dtype) of every array a checkpoint of ``sim`` with these (checked) scalars
+    holds: the shapes this scene's N, dimension and features imply."""
+    s, n = sim.state, sim.n
+    names = ["x", "xc", "v", "rho", "m", "perm"] + (["S"] if s.solid else [])
+    if scalars["derivatives_valid"]:
+        names += ["F0", "D0", "W0"] + (["dS0"] if s.solid else [])
+    out = {k: _warp_layout(getattr(s, k)) for k in names}
+    if scalars["nl_valid"]:
+        cap = scalars["nl_capacity"]
+        most = max(sim.nlist.capacity, 2 * n + 2)  # a list grows to 1.25 x the most neighbours + 1
+        if cap > most:
+            raise CheckpointError(f"state scalar nl_capacity = {cap} is above {most} for {n} particles")
+        i32, f32 = np.dtype(np.int32), np.dtype(np.float32)
+        out.update(nl_counts=((n,), i32), nl_nbrs=((n * cap,), i32), nl_x_ref=((n, 3), f32))
+    if sim.rigid is not None:
+        out.update({"rigid_" + k: (a.shape, a.dtype) for k, a in sim.rigid.state().items()})
+    return out
+
+
+def check_layout(found: dict[str, tuple[tuple[int, ...], np.dtype]], expected: dict) -> None:
+    """The arrays present (name -> (shape, dtype), e.g. from the file before reading) are those
+    ``expected`` (:func:`layout`), each of its shape and dtype; CheckpointError if not."""
+    missing = [k for k in expected if k not in found and k not in OPTIONAL]
+    if missing:
+        raise CheckpointError(f"dataset state/{missing[0]} is missing")
+    extra = sorted(set(found) - set(expected))
+    if extra:
+        raise CheckpointError(f"unexpected dataset state/{extra[0]} (not part of this scene's state)")
+    for k, (shape, dtype) in found.items():
+        want_shape, want_dtype = expected[k]
+        if tuple(shape) != tuple(want_shape):
+            raise CheckpointError(f"dataset state/{k} has shape {tuple(shape)}, expected {tuple(want_shape)}")
+        if np.dtype(dtype) != np.dtype(want_dtype):
+            raise CheckpointError(
+                f"dataset state/{k} has dtype {np.dtype(dtype)}, expected {np.dtype(want_dtype)}"
+            )
+
+
+def check_arrays(sim, arrays: dict[str, np.ndarray], scalars: dict) -> None:
+    """Layout (:func:`check_layout`) and values: every float finite, masses and densities > 0,
+    perm a permutation of 0..N-1, neighbour indices in [0, N) and counts in [0, capacity]."""
+    check_layout({k: (np.shape(a), np.asarray(a).dtype) for k, a in arrays.items()}, layout(sim, scalars))
+    n = sim.n
+    for k, a in arrays.items():
+        if a.dtype.kind == "f" and not np.isfinite(a).all():
+            raise CheckpointError(f"dataset state/{k} holds a value that is not finite")
+    for k in ("m", "rho"):
+        if not (arrays[k] > 0).all():
+            raise CheckpointError(
+                f"dataset state/{k} holds a value <= 0 (at slot {int(np.argmin(arrays[k] > 0))})"
+            )
+    perm = arrays["perm"]
+    if (
+        perm.min(initial=0) < 0
+        or perm.max(initial=0) >= n
+        or np.bincount(perm, minlength=n).max(initial=1) != 1
+    ):
+        raise CheckpointError(f"dataset state/perm is not a permutation of 0..{n - 1}")
+    if scalars["nl_valid"]:
+        nbrs, counts, cap = arrays["nl_nbrs"], arrays["nl_counts"], scalars["nl_capacity"]
+        if nbrs.size and (nbrs.min() < 0 or nbrs.max() >= n):
+            raise CheckpointError(f"dataset state/nl_nbrs holds an index outside [0, {n})")
+        if counts.size and (counts.min() < 0 or counts.max() > cap):
+            raise CheckpointError(f"dataset state/nl_counts holds a count outside [0, nl_capacity = {cap}]")
+
+
 def restore(sim, arrays: dict[str, np.ndarray], scalars: dict) -> None:
-    """Load a :func:`snapshot` into ``sim`` (a simulation of the same config)."""
-    if arrays["x"].shape[0] != sim.n:
-        raise ValueError(f"snapshot has {arrays['x'].shape[0]} particles, this simulation {sim.n}")
-    sim.derivatives_valid = bool(scalars["derivatives_valid"])
+    """Load a :func:`snapshot` into ``sim`` (a simulation of the same config), after checking it
+    (:func:`check_scalars`, :func:`check_arrays`); CheckpointError, with ``sim`` untouched, if
+    it does not fit."""
+    scalars = check_scalars(scalars)
+    arrays = {k: np.asarray(a) for k, a in arrays.items()}
+    check_arrays(sim, arrays, scalars)
+    sim.derivatives_valid = scalars["derivatives_valid"]
     sim.state.restore(arrays, sim.derivatives_valid)
     sim.nlist.restore(arrays, scalars)
     if sim.rigid is not None:
         sim.rigid.load({k: arrays["rigid_" + k] for k in ("q", "u", "A0")})
-    sim.t = float(scalars["t"])
-    sim.step_count = int(scalars["step_count"])
-    sim.rhs.dp = float(scalars["dp"])
-    sim.rhs.h = float(scalars["h"])
-    sim.rhs.eps = float(scalars["eps"])
+    sim.t = scalars["t"]
+    sim.step_count = scalars["step_count"]
+    sim.rhs.dp = scalars["dp"]
+    sim.rhs.h = scalars["h"]
+    sim.rhs.eps = scalars["eps"]

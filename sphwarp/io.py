@@ -26,15 +26,18 @@ from __future__ import annotations
 
 import errno
 import fcntl
+import hashlib
 import json
 import os
 import secrets
 import stat
+import warnings
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from sphwarp.checkpoint import CheckpointError, check_layout, check_scalars
 from sphwarp.version import __version__
 
 FRAME_FIELDS = {"x": 2, "v": 2, "rho": 1, "p": 1}  # dataset -> number of non-frame axes
@@ -421,6 +424,25 @@ def write_xdmf(path: str | os.PathLike) -> Path:
 
 
 CHECKPOINT_KIND = "sphwarp-checkpoint"
+CHECKSUM_ATTR = "state_sha256"
+_LAYOUTS = (h5py.h5d.CONTIGUOUS, h5py.h5d.COMPACT)  # what write_checkpoint writes; never virtual
+
+
+def state_checksum(arrays: dict, scalars: dict) -> str:
+    """SHA-256 (hex) of a checkpoint's state: the arrays in the order of their names, each as its
+    name, dtype, shape and C-order bytes, then the scalars (name = repr, in name order)."""
+    digest = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        digest.update(a.tobytes())
+    for name in sorted(scalars):
+        v = scalars[name]
+        v = v.item() if hasattr(v, "item") else v
+        digest.update(
+            f"{name}={type(v).__name__}:{float(v).hex() if isinstance(v, float) else v!r};".encode()
+        )
+    return digest.hexdigest()
 
 
 def write_checkpoint(path: str | os.PathLike, sim) -> Path:
@@ -430,8 +452,8 @@ def write_checkpoint(path: str | os.PathLike, sim) -> Path:
 
     The file holds the resolved config, the device arrays in their internal (cell-sorted) order,
     the integrator's start-of-step derivatives where they carry over, the neighbour list, and
-    t, step, h, dp, eps.  The run's only randomness is the scene's initial noise, rebuilt from
-    ``seed`` in the config.
+    t, step, h, dp, eps, with their :func:`state_checksum`.  The run's only randomness is the
+    scene's initial noise, rebuilt from ``seed`` in the config.
     """
     path = Path(path)
     arrays, scalars = sim.snapshot()
@@ -456,6 +478,7 @@ def _write_checkpoint(f: h5py.File, sim, arrays: dict, scalars: dict) -> None:
             device=str(sim.device),
             integrator=sim.config.integrator,
         )
+        f.attrs[CHECKSUM_ATTR] = state_checksum(arrays, scalars)
         g = f.create_group("state")
         for k, v in scalars.items():
             g.attrs[k] = v
@@ -463,17 +486,150 @@ def _write_checkpoint(f: h5py.File, sim, arrays: dict, scalars: dict) -> None:
             g.create_dataset(k, data=a)
 
 
+def _major_minor(version: str) -> tuple[int, int] | None:
+    parts = version.split(".")
+    if len(parts) < 2 or not all(p.isdigit() for p in parts[:2]):
+        return None
+    return int(parts[0]), int(parts[1])
+
+
+class CheckpointFile:
+    """A checkpoint opened for reading, checked before any of its arrays is read.
+
+    Opening checks the header: an HDF5 file of kind ``sphwarp-checkpoint`` written by this
+    major.minor version, its config (JSON), units and state scalars
+    (:func:`sphwarp.checkpoint.check_scalars`), and that every member of ``state`` is a dataset
+    linked inside the file whose data are stored in the file, fully written (no external or
+    virtual storage, no external or soft link, storage size = shape x item size).
+    :meth:`read` then compares the datasets' names, shapes and dtypes with those a simulation
+    expects (:func:`sphwarp.checkpoint.layout`) before reading a byte of them, and verifies the
+    checksum.  Every failure is a :class:`~sphwarp.checkpoint.CheckpointError` (one line, without
+    the file's name).  ``warnings``: one-line notes (a checkpoint from before checksums).
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.warnings: list[str] = []
+        if not self.path.is_file():
+            raise CheckpointError("no such file" if not self.path.exists() else "not a plain file")
+        try:
+            self.f = h5py.File(self.path, "r")
+        except OSError as e:
+            raise CheckpointError(f"not an HDF5 file ({one_line(e)})") from None
+        try:
+            self._check_header()
+        except BaseException:
+            self.f.close()
+            raise
+
+    def _attr(self, obj, name: str, kind=str):
+        if name not in obj.attrs:
+            raise CheckpointError(f"attribute {name} is missing")
+        try:
+            v = obj.attrs[name]
+        except (OSError, TypeError, ValueError) as e:
+            raise CheckpointError(f"attribute {name} cannot be read ({one_line(e)})") from None
+        if isinstance(v, bytes):
+            v = v.decode("utf-8", "replace")
+        if not isinstance(v, kind):
+            raise CheckpointError(f"attribute {name} is not a {kind.__name__}")
+        return v
+
+    def _check_header(self) -> None:
+        f = self.f
+        if f.attrs.get("kind") != CHECKPOINT_KIND or "state" not in f:
+            raise CheckpointError("not a sphwarp checkpoint (written by --checkpoint-every)")
+        version = self._attr(f, "sphwarp_version")
+        mine = _major_minor(__version__)
+        if _major_minor(version) != mine:
+            raise CheckpointError(
+                f"written by sphwarp {version}, this is sphwarp {__version__}: only checkpoints of "
+                f"version {mine[0]}.{mine[1]}.x can be restarted"
+            )
+        try:
+            self.config = json.loads(self._attr(f, "config"))
+        except json.JSONDecodeError:
+            raise CheckpointError("attribute config is not JSON") from None
+        if not isinstance(self.config, dict):
+            raise CheckpointError("attribute config is not a JSON object")
+        self.units = self._attr(f, "units")
+        self.checksum = self._attr(f, CHECKSUM_ATTR) if CHECKSUM_ATTR in f.attrs else None
+        if self.checksum is None:
+            self.warnings.append("has no checksum (written before sphwarp checked them): not verified")
+        link = f.get("state", getlink=True)
+        if not isinstance(link, h5py.HardLink) or not isinstance(f["state"], h5py.Group):
+            raise CheckpointError("state is not a group of this file")
+        g = f["state"]
+        raw = {}
+        for k in g.attrs:
+            try:
+                raw[k] = g.attrs[k]
+            except (OSError, TypeError, ValueError) as e:
+                raise CheckpointError(f"state scalar {k} cannot be read ({one_line(e)})") from None
+        self.scalars = check_scalars(raw)
+        self.datasets: dict[str, h5py.Dataset] = {}
+        for k in g:
+            link = g.get(k, getlink=True)
+            if not isinstance(link, h5py.HardLink):
+                raise CheckpointError(f"state/{k} is a {type(link).__name__}, not data stored in this file")
+            ds = g[k]
+            if not isinstance(ds, h5py.Dataset):
+                raise CheckpointError(f"state/{k} is not a dataset")
+            self._check_storage(k, ds)
+            self.datasets[k] = ds
+
+    @staticmethod
+    def _check_storage(k: str, ds: h5py.Dataset) -> None:
+        if ds.is_virtual:
+            raise CheckpointError(f"dataset state/{k} is a virtual dataset (data from other files)")
+        if ds.external:
+            raise CheckpointError(f"dataset state/{k} has external storage (data from other files)")
+        plist = ds.id.get_create_plist()
+        if plist.get_layout() not in _LAYOUTS:
+            raise CheckpointError(f"dataset state/{k} is not stored contiguously (chunked or virtual)")
+        if ds.dtype.kind not in "biuf" or ds.dtype.hasobject or ds.dtype.subdtype is not None:
+            raise CheckpointError(f"dataset state/{k} has dtype {ds.dtype}, not numbers")
+        expected = int(np.prod(ds.shape, dtype=np.int64)) * ds.dtype.itemsize
+        if ds.id.get_storage_size() != expected:
+            raise CheckpointError(
+                f"dataset state/{k} declares {expected} bytes but stores {ds.id.get_storage_size()}"
+            )
+
+    def layout(self) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+        """name -> (shape, dtype) of the datasets in ``state`` (nothing read)."""
+        return {k: (tuple(ds.shape), ds.dtype) for k, ds in self.datasets.items()}
+
+    def read(self, expected: dict | None = None) -> dict[str, np.ndarray]:
+        """The arrays, after checking their layout against ``expected`` (name -> (shape, dtype),
+        :func:`sphwarp.checkpoint.layout`) where given, and then the checksum."""
+        if expected is not None:
+            check_layout(self.layout(), expected)
+        try:
+            arrays = {k: ds[()] for k, ds in self.datasets.items()}
+        except (OSError, TypeError, ValueError) as e:
+            raise CheckpointError(f"cannot read the state ({one_line(e)})") from None
+        if self.checksum is not None:
+            raw = {k: self.f["state"].attrs[k] for k in self.f["state"].attrs}
+            if state_checksum(arrays, raw) != self.checksum:
+                raise CheckpointError("checksum mismatch: the state was changed or damaged after writing")
+        return arrays
+
+    def close(self) -> None:
+        self.f.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
 def read_checkpoint(path: str | os.PathLike) -> tuple[dict, str, dict, dict]:
-    """(config as a dict, units, arrays, scalars) of a checkpoint; ValueError if it is not one."""
-    try:
-        with h5py.File(path, "r") as f:
-            if f.attrs.get("kind") != CHECKPOINT_KIND or "state" not in f:
-                raise ValueError(f"{str(path)!r} is not a sphwarp checkpoint (written by --checkpoint-every)")
-            config = json.loads(f.attrs["config"])
-            units = str(f.attrs["units"])
-            g = f["state"]
-            arrays = {k: g[k][()] for k in g.keys()}
-            scalars = {k: (v.item() if hasattr(v, "item") else v) for k, v in g.attrs.items()}
-    except OSError as e:
-        raise ValueError(f"cannot read checkpoint {str(path)!r}: {e}") from None
-    return config, units, arrays, scalars
+    """(config as a dict, units, arrays, scalars) of a checkpoint (:class:`CheckpointFile`'s
+    checks, less the comparison with a simulation's layout, which :meth:`Simulation.restore`
+    makes); CheckpointError (a ValueError) if it is not a sound one."""
+    with CheckpointFile(path) as ck:
+        for note in ck.warnings:
+            warnings.warn(f"checkpoint {str(path)!r} {note}", stacklevel=2)
+        return ck.config, ck.units, ck.read(), dict(ck.scalars)

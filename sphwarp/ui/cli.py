@@ -260,22 +260,70 @@ def _claim_outputs(out: Path | None, ckpt: Path | None, force: bool, stack) -> t
     return out_locks, ckpt_lock
 
 
+class _Restart:
+    """The checkpoint of ``run --restart FILE``, open and checked (:class:`sphwarp.io.CheckpointFile`):
+    its header and config now, its arrays against the simulation built from that config in
+    :meth:`restore`.  Every fault is a UsageError ``checkpoint FILE: <what is wrong>``."""
+
+    def __init__(self, path: str):
+        from sphwarp.checkpoint import CheckpointError
+        from sphwarp.config import config_from_dict
+        from sphwarp.io import CheckpointFile
+
+        self.name, self.file = path, None
+        try:
+            self.file = CheckpointFile(path)
+            for note in self.file.warnings:
+                print(f"sphwarp: warning: checkpoint {path} {note}", file=sys.stderr)
+            self.config = config_from_dict(self.file.config, self.file.units)
+        except (CheckpointError, ConfigError) as e:
+            self.close()
+            raise self.error(e) from None
+        except (KeyError, TypeError, AttributeError) as e:  # a config dict without its keys
+            self.close()
+            raise self.error(f"its config does not describe a scene ({type(e).__name__}: {e})") from None
+
+    def error(self, what) -> UsageError:
+        return UsageError(f"checkpoint {self.name}: {' '.join(str(what).split())}")
+
+    def restore(self, sim) -> None:
+        """Check the arrays' layout against ``sim`` before reading them, then their checksum
+        and values, and load them into ``sim``."""
+        from sphwarp.checkpoint import CheckpointError, layout
+
+        try:
+            arrays = self.file.read(layout(sim, self.file.scalars))
+            sim.restore(arrays, self.file.scalars)
+        except CheckpointError as e:
+            raise self.error(e) from None
+        finally:
+            self.close()  # before the run writes its own checkpoint, perhaps in this file's place
+
+    def close(self) -> None:
+        if self.file is not None:
+            self.file.close()
+            self.file = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
 def _run_setup(args, stack):
     """Validate every option of `run`, claim its output files (:func:`_claim_outputs`) and build
     the simulation, before anything but the lock files is written.  Returns (sim, out, ckpt,
     the run file's locks)."""
-    from sphwarp.config import config_from_dict
-    from sphwarp.io import read_checkpoint
     from sphwarp.simulation import Simulation
 
+    restart = None
     if args.restart:
         if args.scene or args.set:
             raise UsageError("--restart takes the scene and its config from the file: drop SCENE and --set")
-        try:
-            cfg, units, arrays, scalars = read_checkpoint(args.restart)
-        except ValueError as e:
-            raise UsageError(str(e)) from None
-        config = config_from_dict(cfg, units)
+        restart = stack.enter_context(_Restart(args.restart))
+        config = restart.config
     elif not args.scene:
         raise UsageError("run needs a SCENE (or --restart FILE)")
     else:
@@ -301,11 +349,8 @@ def _run_setup(args, stack):
         raise UsageError(
             f"cannot set up {config.scene} on {args.device or 'the default device'}: {e}"
         ) from None
-    if args.restart:
-        try:
-            sim.restore(arrays, scalars)
-        except (KeyError, ValueError) as e:
-            raise UsageError(f"checkpoint {args.restart!r} does not fit its config: {e}") from None
+    if restart:
+        restart.restore(sim)
     if config.dt is not None and config.dt > sim.dt_limit() and not args.unsafe_dt:
         raise UsageError(
             f"dt = {config.dt:g} is above the stable bound {sim.dt_limit():.3g} "
