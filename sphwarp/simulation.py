@@ -26,6 +26,7 @@ from sphwarp.core.passes import Features, UncapturableError
 from sphwarp.core.rigid import RigidBodies, update_body_maps
 from sphwarp.core.state import DeviceState
 from sphwarp.core.system import ParticleSystem
+from sphwarp.resources import check_memory
 from sphwarp.scenes import build
 
 wp.set_module_options({"enable_backward": False})
@@ -75,7 +76,10 @@ class Simulation:
         graphs: bool | None = None,
     ):
         self.config = config
+        check_memory(config, device)  # the host's share, before Warp starts or the builder runs
         self.device = wp.get_device(device or default_device())
+        on_cpu = self.device.is_cpu
+        check_memory(config, str(self.device), None if on_cpu else self.device.free_memory)
         self.dim = config.dim
         self.initial = build(config)
         p = self.initial

@@ -14,7 +14,6 @@ XSPH (``move`` adds the correction), else the velocity itself.
 hold the right-hand side at the current state, and returns whether they do after the step.
 """
 
-
 from functools import cache
 from typing import Protocol
 

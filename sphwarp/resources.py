@@ -1,0 +1,166 @@
+"""The memory a scene needs, estimated from its config before anything is built, and the memory
+this process may still take; :func:`check_memory` refuses a scene that cannot fit.
+
+Why here, and called from where: the estimate needs the validated config (layer 4) and each
+builder's particle count, which :func:`particle_count` computes from the builder's own keys
+(cheaply, in closed form) instead of running it; the check belongs where memory is about to be
+taken, :class:`sphwarp.simulation.Simulation`'s construction, before the builder runs (and there
+on the device the run uses).  So this module sits in the simulation's layer and imports only
+the schema's error, and ``load_scene`` (which only validates: a config for a bigger machine is a
+valid config) stays as it was.
+
+Bytes per particle (device arrays, measured with ``Simulation.memory_bytes()`` on the CPU after a
+few steps, tools/memory_report.py): a fluid 166 (hash-grid search) / 197 + 16 + 4 x list capacity
+(Verlet: counts, reference positions, and a row of indices per particle; 2D disk 337 at capacity
+31, 3D sphere 677 at 116); a solid 407 / 535 + 16 + 4 x capacity (rings: 695 at capacity 36).  The
+builders' float64 host arrays add about 48 D + 64 bytes per particle (x, v, rho, m and the copies
+the simulation keeps), and the lattice a body is cut from (2 x D float64 coordinates and the
+masking's temporaries per lattice point) is counted at its full size.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import resource
+from typing import TYPE_CHECKING
+
+from sphwarp.schema import ConfigError
+
+if TYPE_CHECKING:
+    from sphwarp.config import Config
+
+FIXED_BYTES = 64 << 20  # the hash grid's cells and the like, independent of N
+LIST_RADIUS = 2.3  # the Verlet list's radius / h (support 2h, skin 0.15)
+
+
+class MemoryLimitError(ConfigError):
+    """A scene that needs more memory than this process can take (one line: N, need, available)."""
+
+
+def _cells(length: float, dp: float) -> int:
+    return max(int(round(length / dp)), 0)
+
+
+def particle_count(c: Config) -> tuple[int, int]:
+    """(N, lattice points the builder lays out on the host) for a validated config, in closed form."""
+    b, dp, d = c.builder, c.dp, c.dim
+    if b in ("disk", "sphere", "elliptical_drop"):
+        cells = _cells(2.0 * c.radius, dp)
+        ball = math.pi / 4 if d == 2 else math.pi / 6
+        return int(ball * cells**d) + 1, cells**d
+    if b == "rings":
+        cells = _cells(2.0 * c.r_outer, dp)
+        one = math.pi * (c.r_outer**2 - c.r_inner**2) / dp**2
+        return 2 * int(one) + 2, 2 * cells**2
+    if b in ("lattice", "lattice_1d"):
+        n = c.nx * (c.ny if d == 2 else 1)
+        return n, n
+    if b == "expansion_1d":
+        n = _cells(2.0 * c.half_width, dp) + 1
+        return n, n
+    if b == "box_tank":
+        k, length, height = c.wall_layers, c.tank_length, c.tank_height
+        fluid = _cells(length, dp) * _cells(c.depth, dp)
+        walls = _cells(length + 2 * k * dp, dp) * k + 2 * k * _cells(height, dp)
+        box = _cells(c.box_width, dp) * _cells(c.box_height, dp) if c.box else 0
+        return fluid + walls + box, fluid + walls + box
+    raise ConfigError(f"builder {b!r}: no particle count known (add it to sphwarp.resources)")
+
+
+def device_bytes_per_particle(c: Config) -> float:
+    """Device bytes per particle for this config (the figures in the module's doc)."""
+    solid = bool(c.params.get("solid"))
+    if c.params.get("neighbour_search") != "verlet":
+        return 407.0 if solid else 166.0
+    r = LIST_RADIUS * c.h_over_dp  # the list's radius in particle spacings
+    ball = {1: 2 * r, 2: math.pi * r * r, 3: 4 / 3 * math.pi * r**3}[c.dim]
+    capacity = math.ceil(1.25 * ball) + 1
+    return (535.0 if solid else 197.0) + 16.0 + 4.0 * capacity
+
+
+def estimate(c: Config) -> dict:
+    """N, lattice points, and host and device bytes the scene needs."""
+    n, points = particle_count(c)
+    host = (48 * c.dim + 64) * n + (16 * c.dim + 16) * points + FIXED_BYTES
+    return {"n": n, "lattice_points": points, "host": host, "device": device_bytes_per_particle(c) * n}
+
+
+def _meminfo(key: str) -> int | None:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith(key + ":"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _vm_size() -> int:
+    """This process's virtual size (what RLIMIT_AS counts)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmSize:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0
+
+
+def _cgroup_left() -> int | None:
+    try:
+        with open("/sys/fs/cgroup/memory.max") as fh:
+            top = fh.read().strip()
+        if top == "max":
+            return None
+        with open("/sys/fs/cgroup/memory.current") as fh:
+            return int(top) - int(fh.read().strip())
+    except (OSError, ValueError):
+        return None
+
+
+def available_memory() -> tuple[int, str]:
+    """(bytes this process may still take, what limits it): the smallest of the system's
+    available memory (MemAvailable, else free pages x page size), the cgroup's limit and the
+    process's RLIMIT_AS less its current virtual size."""
+    avail = _meminfo("MemAvailable")
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (OSError, ValueError):
+            avail = 1 << 62
+    options = [(avail, "available memory")]
+    left = _cgroup_left()
+    if left is not None:
+        options.append((left, "left under the cgroup's memory limit"))
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft != resource.RLIM_INFINITY:
+        options.append((soft - _vm_size(), f"left under RLIMIT_AS ({soft / 1e9:.3g} GB)"))
+    return min(options)
+
+
+def _gb(b: float) -> str:
+    return f"{b / 1e9:.3g} GB"
+
+
+def check_memory(c: Config, device: str | None = None, device_free: int | None = None) -> dict:
+    """Refuse (:class:`MemoryLimitError`) a scene whose estimate does not fit: host arrays
+    plus, on the CPU (``device`` cpu), the device arrays against :func:`available_memory`; on a
+    GPU the device arrays against ``device_free`` bytes where given.  Returns the estimate."""
+    e = estimate(c)
+    on_host = e["host"] + (e["device"] if device == "cpu" else 0)
+    free, what = available_memory()
+    if on_host > free:
+        raise MemoryLimitError(
+            f"scene {c.scene!r} would have N = {e['n']:.3g} particles and need about {_gb(on_host)} "
+            f"of memory; {_gb(max(free, 0))} {what}: use a larger dp or fewer particles"
+        )
+    if device_free is not None and device != "cpu" and e["device"] > device_free:
+        raise MemoryLimitError(
+            f"scene {c.scene!r} would have N = {e['n']:.3g} particles and need about "
+            f"{_gb(e['device'])} on {device}; {_gb(device_free)} free there: "
+            "use a larger dp or fewer particles"
+        )
+    return e
