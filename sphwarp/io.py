@@ -438,7 +438,8 @@ def state_checksum(arrays: dict, scalars: dict) -> str:
         digest.update(a.tobytes())
     for name in sorted(scalars):
         v = scalars[name]
-        v = v.item() if hasattr(v, "item") else v
+        v = v.item() if np.ndim(v) == 0 and hasattr(v, "item") else v
+        v = v.tolist() if isinstance(v, np.ndarray) else v
         digest.update(
             f"{name}={type(v).__name__}:{float(v).hex() if isinstance(v, float) else v!r};".encode()
         )
