@@ -86,27 +86,14 @@ def estimate(c: Config) -> dict:
     return {"n": n, "lattice_points": points, "host": host, "device": device_bytes_per_particle(c) * n}
 
 
-def _meminfo(key: str) -> int | None:
+def _proc_kb(path: str, key: str) -> int | None:
+    """A ``key: <n> kB`` line of a /proc file, in bytes (None where there is none)."""
     try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith(key + ":"):
-                    return int(line.split()[1]) * 1024
+        with open(path) as fh:
+            lines = [ln for ln in fh if ln.startswith(key + ":")]
+        return int(lines[0].split()[1]) * 1024 if lines else None
     except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
-def _vm_size() -> int:
-    """This process's virtual size (what RLIMIT_AS counts)."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmSize:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return 0
+        return None
 
 
 def _cgroup_left() -> int | None:
@@ -125,7 +112,7 @@ def available_memory() -> tuple[int, str]:
     """(bytes this process may still take, what limits it): the smallest of the system's
     available memory (MemAvailable, else free pages x page size), the cgroup's limit and the
     process's RLIMIT_AS less its current virtual size."""
-    avail = _meminfo("MemAvailable")
+    avail = _proc_kb("/proc/meminfo", "MemAvailable")
     if avail is None:
         try:
             avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
@@ -137,12 +124,22 @@ def available_memory() -> tuple[int, str]:
         options.append((left, "left under the cgroup's memory limit"))
     soft, _ = resource.getrlimit(resource.RLIMIT_AS)
     if soft != resource.RLIM_INFINITY:
-        options.append((soft - _vm_size(), f"left under RLIMIT_AS ({soft / 1e9:.3g} GB)"))
+        options.append(
+            (
+                soft - (_proc_kb("/proc/self/status", "VmSize") or 0),
+                f"left under RLIMIT_AS ({soft / 1e9:.3g} GB)",
+            )
+        )
     return min(options)
 
 
 def _gb(b: float) -> str:
     return f"{b / 1e9:.3g} GB"
+
+
+def _from(e: dict) -> str:
+    points = e["lattice_points"]
+    return f" (cut from {points:.3g} lattice points)" if points > 1.01 * e["n"] else ""
 
 
 def check_memory(c: Config, device: str | None = None, device_free: int | None = None) -> dict:
@@ -154,8 +151,8 @@ def check_memory(c: Config, device: str | None = None, device_free: int | None =
     free, what = available_memory()
     if on_host > free:
         raise MemoryLimitError(
-            f"scene {c.scene!r} would have N = {e['n']:.3g} particles and need about {_gb(on_host)} "
-            f"of memory; {_gb(max(free, 0))} {what}: use a larger dp or fewer particles"
+            f"scene {c.scene!r} would have N = {e['n']:.3g} particles{_from(e)} and need about "
+            f"{_gb(on_host)} of memory; {_gb(max(free, 0))} {what}: use a larger dp or fewer particles"
         )
     if device_free is not None and device != "cpu" and e["device"] > device_free:
         raise MemoryLimitError(
