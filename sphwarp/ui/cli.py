@@ -59,7 +59,17 @@ def _bench_scenes(text: str) -> tuple[str, ...]:
 
 def _view_options(sp) -> None:
     sp.add_argument("--port", type=port, default=8080, help="viewer port (default 8080; 0: any free)")
-    sp.add_argument("--host", default="127.0.0.1", help="viewer address (default 127.0.0.1; 0.0.0.0: all)")
+    sp.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="viewer address (default 127.0.0.1; any other than loopback needs --allow-remote)",
+    )
+    sp.add_argument(
+        "--allow-remote",
+        action="store_true",
+        help="let a --host beyond loopback (e.g. 0.0.0.0) serve the viewer: anyone who reaches the port "
+        "controls the run",
+    )
     sp.add_argument(
         "--fps",
         type=number(float, 0.0, 20.0, strict=True),
@@ -476,12 +486,43 @@ def _run_steps(args, sim, out, ckpt, out_locks, stop) -> int:
     return 130 if status == "interrupted" else 0
 
 
+def _check_view_address(args) -> None:
+    """Refuse (exit 2, within seconds) a host that does not resolve or is not of this machine, a
+    busy --port (0 picks a free one), and a host beyond loopback without --allow-remote; warn
+    with it."""
+    from sphwarp.ui.display import check_address, is_loopback, resolve_host
+
+    try:
+        infos = resolve_host(args.host, args.port)
+        if not is_loopback(infos) and not args.allow_remote:  # refused before binding anything
+            raise UsageError(
+                f"--host {args.host} serves the viewer beyond this machine, and anyone who reaches it "
+                "can play, reset and change eps: pass --allow-remote to mean it (default 127.0.0.1)"
+            )
+        loopback = check_address(args.host, args.port, infos=infos)
+    except OSError as e:
+        raise UsageError(f"--host {args.host} --port {args.port}: {e}") from None
+    args.remote = not loopback
+
+
+def _warn_remote(args, viewer) -> None:
+    """With --allow-remote and a host beyond loopback: say who controls the run, and where."""
+    if getattr(args, "remote", False):
+        print(
+            f"sphwarp: warning: the viewer listens on {args.host} port {viewer.port} ({viewer.url}), "
+            "beyond this machine: anyone who can reach that port controls the run (play, reset, eps)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
 def _run_view(args, sim=None) -> int:
     """`run --view` / `view SCENE`: the live viewer; Ctrl-C stops it (and closes --out)."""
     from contextlib import ExitStack
 
     if getattr(args, "checkpoint_every", None) or getattr(args, "restart", None):
         raise UsageError("--view does not combine with --checkpoint-every or --restart")
+    _check_view_address(args)
     with ExitStack() as stack:  # the output's locks, should the writer not take them over
         if sim is None:
             sim, out, _, out_locks = _run_setup(args, stack)
@@ -512,6 +553,7 @@ def _view_sim(args, sim, out, out_locks) -> int:
         if writer:
             writer.close(complete=False)
         raise UsageError(f"cannot start the viewer on {args.host}:{args.port}: {e}") from None
+    _warn_remote(args, viewer)
     until = f"step {pause_at_step}" if pause_at_step else f"t = {pause_at_t:g}"
     print(
         f"sphwarp viewer: {viewer.url}  ({sim.config.scene}, {sim.n} particles, device {sim.device}; "
@@ -538,10 +580,12 @@ def cmd_view(args) -> int:
             raise UsageError("--set applies to scenes, not to a run file")
         if not Path(args.scene).is_file():
             raise UsageError(f"run file {args.scene!r} does not exist")
+        _check_view_address(args)
         try:
             viewer = ReplayViewer(args.scene, host=args.host, port=args.port, fps=max(1.0, args.fps))
         except (OSError, KeyError, ValueError) as e:
             raise UsageError(f"cannot replay {args.scene!r}: {e}") from None
+        _warn_remote(args, viewer)
         print(f"sphwarp replay: {viewer.url}  ({viewer.frames} frames; Ctrl-C stops)", flush=True)
         viewer.start()
         try:

@@ -7,8 +7,11 @@ not need it.
 
 from __future__ import annotations
 
+import errno
 import html
+import ipaddress
 import math
+import socket
 import threading
 import time
 from types import ModuleType
@@ -28,6 +31,74 @@ def import_viser() -> ModuleType:
     except ImportError as e:  # pragma: no cover - viser is a dependency, absent on some GPU hosts
         raise RuntimeError("the viewer needs viser: pip install viser") from e
     return viser
+
+
+WILDCARD_HOSTS = ("0.0.0.0", "::", "")
+
+
+def _resolve(host: str, port: int, timeout: float) -> list:
+    """getaddrinfo for a server on ``host``, in a thread so that a slow resolver cannot hang us."""
+    box: list = []
+
+    def look_up():
+        try:
+            flags = socket.AI_PASSIVE
+            box.append(socket.getaddrinfo(host or None, port, type=socket.SOCK_STREAM, flags=flags))
+        except (OSError, UnicodeError) as e:
+            box.append(e)
+
+    th = threading.Thread(target=look_up, daemon=True)
+    th.start()
+    th.join(timeout)
+    if not box:
+        raise OSError(f"host {host!r}: no answer from the name resolver within {timeout:g} s")
+    if isinstance(box[0], Exception):
+        e = box[0]
+        raise OSError(f"host {host!r}: {getattr(e, 'strerror', None) or e}")
+    return box[0]
+
+
+def is_loopback(infos: list) -> bool:
+    """True if every address of a getaddrinfo answer is a loopback one."""
+    return all(ipaddress.ip_address(i[4][0].split("%")[0]).is_loopback for i in infos)
+
+
+def resolve_host(host: str, port: int, timeout: float = 5.0) -> list:
+    """The addresses a server on ``host`` would listen on (getaddrinfo), within ``timeout``, or a
+    one-line OSError."""
+    return _resolve(host, port, timeout)
+
+
+def check_address(host: str, port: int, timeout: float = 5.0, infos: list | None = None) -> bool:
+    """Check that a server can listen on ``host``:``port`` (port 0: any free one), within
+    ``timeout``; True if every address of ``host`` is a loopback one.  Raises a one-line OSError
+    for a host that does not resolve, an address not of this machine or a port in use.  (viser
+    itself would silently try the next port, or loop over ports for ever on a bad host.)"""
+    infos = infos if infos is not None else _resolve(host, port, timeout)
+    for family, kind, proto, _, addr in infos:
+        with socket.socket(family, kind, proto) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as asyncio's server does
+            if family == socket.AF_INET6:
+                s.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 1)
+            try:
+                s.bind(addr)
+                s.listen(1)
+            except OSError as e:
+                if e.errno == errno.EADDRINUSE:
+                    raise OSError(
+                        f"port {port} is in use on {addr[0]} (pass --port 0 for any free port)"
+                    ) from None
+                raise OSError(f"cannot listen on {addr[0]}:{port}: {e.strerror or e}") from None
+    return is_loopback(infos)
+
+
+def url_of(host: str, port: int) -> str:
+    """The address to open: the machine's name for an all-interfaces host, IPv6 in brackets."""
+    if host in WILDCARD_HOSTS:
+        host = socket.gethostname()
+    elif ":" in host:
+        host = f"[{host}]"
+    return f"http://{host}:{port}/"
 
 
 def pad3(x: np.ndarray) -> np.ndarray:
@@ -87,7 +158,11 @@ class Display(Waitable):
         viser = import_viser()
         self.dim = dim
         self.dp = float(dp)
+        check_address(host, port)
         self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
+        if port and self.server.get_port() != port:  # taken between the check and now
+            self.server.stop()
+            raise OSError(f"port {port} is in use (pass --port 0 for any free port)")
         self.host = host
         self._cloud = None
         self._lock = threading.Lock()
@@ -101,8 +176,7 @@ class Display(Waitable):
 
     @property
     def url(self) -> str:
-        host = "localhost" if self.host in ("0.0.0.0", "::") else self.host
-        return f"http://{host}:{self.port}/"
+        return url_of(self.host, self.port)
 
     def _setup_camera(self, lo: np.ndarray, hi: np.ndarray) -> None:
         lo3, hi3 = np.zeros(3), np.zeros(3)

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from sphwarp.analysis.fields import field_values
-from sphwarp.ui.display import Display, Readout, Waitable, fmt_value
+from sphwarp.ui.display import Display, Readout, Waitable, fmt_value, url_of
 
 
 def _layout(n: int, dim: int, solid: bool) -> dict[str, tuple[int, ...]]:
@@ -147,8 +147,7 @@ class Viewer(Waitable):
 
     @property
     def url(self) -> str:
-        host = "localhost" if self.host in ("0.0.0.0", "::") else self.host
-        return f"http://{host}:{self.port}/"
+        return url_of(self.host, self.port)
 
     @property
     def display_pid(self) -> int:

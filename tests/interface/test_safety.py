@@ -1,0 +1,102 @@
+"""Nothing lost, nothing let in: the viewer refuses a host beyond loopback without --allow-remote,
+a busy port and a bad host (fast, one line, exit 2); `run` refuses to overwrite files it was not
+told to.  Network use is on 127.0.0.1 / localhost only."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def sphwarp(*argv, timeout=60, cwd=None):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    t0 = time.perf_counter()
+    r = subprocess.run(
+        [sys.executable, "-m", "sphwarp", *argv],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+        cwd=cwd,
+    )
+    return r, time.perf_counter() - t0
+
+
+def error_lines(r) -> list[str]:
+    return [ln for ln in r.stderr.splitlines() if not ln.startswith("Warp CUDA warning")]
+
+
+def assert_one_line_exit_2(r, needle: str) -> None:
+    lines = error_lines(r)
+    assert r.returncode == 2, r.stderr
+    assert len(lines) == 1 and lines[0].startswith("sphwarp: error:"), lines
+    assert needle in lines[0], lines[0]
+
+
+# -- the viewer's address --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("host", ["0.0.0.0", "::"])
+def test_host_beyond_loopback_needs_allow_remote(host):
+    r, _ = sphwarp("view", "disk", "--device", "cpu", "--host", host, "--port", "0", timeout=30)
+    assert_one_line_exit_2(r, "--allow-remote")
+
+
+@pytest.mark.parametrize("host", ["256.1.1.1", "no-such-host.invalid"])
+def test_bad_host_fails_fast(host):
+    r, took = sphwarp("view", "disk", "--device", "cpu", "--host", host, timeout=30)
+    assert_one_line_exit_2(r, host)
+    assert took < 5.0 + 5.0  # the check itself is bounded by 5 s; the rest is Python's start-up
+
+
+def test_busy_port_is_an_error(tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen(1)
+        busy = s.getsockname()[1]
+        r, _ = sphwarp("view", "disk", "--device", "cpu", "--port", str(busy), timeout=30)
+        assert_one_line_exit_2(r, f"port {busy} is in use")
+        out = tmp_path / "o.h5"
+        r, _ = sphwarp("run", "disk", "--device", "cpu", "--view", "--port", str(busy), "--out", str(out))
+        assert_one_line_exit_2(r, "in use")
+        assert not out.exists()
+        h5 = tmp_path / "r.h5"
+        h5.write_bytes(b"")
+        r, _ = sphwarp("view", str(h5), "--port", str(busy), "--host", "localhost", timeout=30)
+        assert_one_line_exit_2(r, "in use")
+
+
+def test_check_address_loopback_and_busy():
+    from sphwarp.ui.display import check_address, is_loopback, resolve_host, url_of
+
+    assert check_address("127.0.0.1", 0) is True
+    assert check_address("localhost", 0) is True
+    assert not is_loopback(resolve_host("0.0.0.0", 0))  # resolved only, nothing bound
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen(1)
+        with pytest.raises(OSError, match="in use"):
+            check_address("127.0.0.1", s.getsockname()[1])
+    assert url_of("127.0.0.1", 81) == "http://127.0.0.1:81/"
+    assert url_of("::1", 81) == "http://[::1]:81/"
+    assert "localhost" not in url_of("0.0.0.0", 81)
+
+
+def test_display_refuses_a_port_taken_after_the_check():
+    """The display itself refuses a busy port (viser would silently take the next one)."""
+    pytest.importorskip("viser")
+    from sphwarp.ui.display import Display
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen(1)
+        with pytest.raises(OSError, match="in use"):
+            Display(2, (0, 0), (1, 1), 0.1, "127.0.0.1", s.getsockname()[1], "t")
