@@ -219,9 +219,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _overrides(items: list[str]) -> dict:
+    """The --set KEY=VALUE pairs: a key given twice, or `units` (fixed by the scene), is an error."""
     out = {}
     for item in items:
         k, v = parse_override(item)
+        if k in out:
+            raise UsageError(f"--set {k} is given twice ({out[k]!r} and {v!r}): give it once")
+        if k == "units":
+            raise UsageError("--set units: the units are fixed by the scene (its builder), not a setting")
         out[k] = v
     return out
 
@@ -242,14 +247,29 @@ def cmd_scenes(_args) -> int:
 
 
 def _output_path(path: str, force: bool, what: str) -> Path:
+    """An output file name checked before anything is written: .h5 / .hdf5, in a folder that
+    exists, and (without --force) neither it nor, for --out, its .xdmf companion there already."""
+    if not path.strip():
+        raise UsageError(f"{what} is empty: expected a .h5 or .hdf5 file name")
     out = Path(path)
     if out.suffix not in (".h5", ".hdf5"):
         raise UsageError(f"{what} {path!r}: expected a .h5 or .hdf5 file name")
+    kind = "checkpoint file" if what == "--checkpoint" else "output file"
     if out.exists() and not force:
-        raise UsageError(f"output file {path!r} exists: pass --force to overwrite it")
+        raise UsageError(f"{kind} {path!r} exists: pass --force to overwrite it")
+    xdmf = out.with_suffix(".xdmf")
+    if what == "--out" and xdmf.exists() and not force:
+        raise UsageError(f"{str(xdmf)!r} (written beside --out) exists: pass --force to overwrite it")
     if not out.parent.exists():
         raise UsageError(f"output folder {str(out.parent)!r} does not exist")
     return out
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
+    except OSError:
+        return False
 
 
 def _claim_outputs(out: Path | None, ckpt: Path | None, force: bool, stack) -> tuple[list, object]:
@@ -329,6 +349,8 @@ def _run_setup(args, stack):
     from sphwarp.simulation import Simulation
 
     restart = None
+    if args.restart and args.out and _same_file(Path(args.out), Path(args.restart)):
+        raise UsageError(f"--out {args.out!r} is the checkpoint being restarted from: give another name")
     if args.restart:
         if args.scene or args.set:
             raise UsageError("--restart takes the scene and its config from the file: drop SCENE and --set")
@@ -338,17 +360,19 @@ def _run_setup(args, stack):
         raise UsageError("run needs a SCENE (or --restart FILE)")
     else:
         config = load_scene(args.scene, _overrides(args.set))
-    out = _output_path(args.out, args.force, "--out") if args.out else None
+    out = _output_path(args.out, args.force, "--out") if args.out is not None else None
     if args.every and not out:
         raise UsageError("--every needs --out")
     ckpt = None
-    if args.checkpoint_every or args.checkpoint:
+    if args.checkpoint_every or args.checkpoint is not None:
         if not args.checkpoint_every:
             raise UsageError("--checkpoint needs --checkpoint-every K")
         if not args.checkpoint and not out:
             raise UsageError("--checkpoint-every needs --out or --checkpoint FILE")
         ckpt = Path(args.checkpoint) if args.checkpoint else out.with_name(out.stem + ".ckpt.h5")
-        _output_path(str(ckpt), True, "--checkpoint")
+        _output_path(
+            args.checkpoint if args.checkpoint is not None else str(ckpt), args.force, "--checkpoint"
+        )
         if out and ckpt.resolve() == out.resolve():
             raise UsageError("--checkpoint must differ from --out")
     _check_device(args.device)

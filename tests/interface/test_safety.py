@@ -100,3 +100,65 @@ def test_display_refuses_a_port_taken_after_the_check():
         s.listen(1)
         with pytest.raises(OSError, match="in use"):
             Display(2, (0, 0), (1, 1), 0.1, "127.0.0.1", s.getsockname()[1], "t")
+
+
+# -- nothing overwritten without --force -----------------------------------------------------------
+
+
+def _run(argv, capsys):
+    from sphwarp.ui.cli import main
+
+    code = main(argv)
+    return code, capsys.readouterr().err.strip().splitlines()
+
+
+def _refused(argv, capsys, needle, folder):
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    code, err = _run(argv, capsys)
+    assert code == 2 and len(err) == 1 and err[0].startswith("sphwarp: error:"), err
+    assert needle in err[0], err[0]
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before  # nothing written
+
+
+RUN = ["run", "disk", "--device", "cpu", "--steps", "2"]
+
+
+def test_existing_checkpoint_and_xdmf_need_force(tmp_path, capsys):
+    out = tmp_path / "a.h5"
+    assert _run([*RUN, "--out", str(out), "--checkpoint-every", "1"], capsys)[0] == 0
+    ckpt = tmp_path / "a.ckpt.h5"
+    assert ckpt.exists() and out.with_suffix(".xdmf").exists()
+    out.unlink()  # the default checkpoint name and the .xdmf are still there
+    _refused([*RUN, "--out", str(out), "--checkpoint-every", "1"], capsys, ".xdmf", tmp_path)
+    out.with_suffix(".xdmf").unlink()
+    _refused([*RUN, "--out", str(out), "--checkpoint-every", "1"], capsys, "a.ckpt.h5", tmp_path)
+    other = tmp_path / "b.h5"
+    argv = [*RUN, "--out", str(other), "--checkpoint", str(ckpt), "--checkpoint-every", "1"]
+    _refused(argv, capsys, "--force", tmp_path)
+    assert _run([*argv, "--force"], capsys)[0] == 0
+
+
+def test_output_never_overwrites_the_restart_checkpoint(tmp_path, capsys):
+    ckpt = tmp_path / "c.ckpt.h5"
+    assert _run([*RUN, "--checkpoint", str(ckpt), "--checkpoint-every", "1"], capsys)[0] == 0
+    for force in ([], ["--force"]):
+        argv = ["run", "--restart", str(ckpt), "--device", "cpu", "--steps", "1", "--out", str(ckpt), *force]
+        _refused(argv, capsys, "restarted from", tmp_path)
+    link = tmp_path / "same.h5"
+    os.link(ckpt, link)  # another name of the same file
+    argv = ["run", "--restart", str(ckpt), "--device", "cpu", "--steps", "1", "--out", str(link), "--force"]
+    _refused(argv, capsys, "restarted from", tmp_path)
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        ([*RUN, "--out", ""], "--out is empty"),
+        ([*RUN, "--set", "eps=0.1", "--set", "eps=0.2"], "--set eps is given twice"),
+        ([*RUN, "--set", "eps=0.1", "--set", " eps = 0.1"], "--set eps is given twice"),
+        ([*RUN, "--set", "units=SI"], "units"),
+        (["check", "disk", "--set", "eps=0", "--set", "eps=0.2"], "given twice"),
+    ],
+)
+def test_bad_options_are_one_line_exit_2(argv, needle, tmp_path, capsys):
+    _refused(argv, capsys, needle, tmp_path)
