@@ -108,6 +108,7 @@ class Viewer(Waitable):
             "solid": sim.state.solid,
             "eps": float(sim.eps),
             "playing": playing,
+            "writing": writer is not None,
             "layout": layout,
             "nbytes": max(4 * sum(math.prod(s) for s in layout.values()), 1),  # float32
         }
@@ -176,7 +177,10 @@ class Viewer(Waitable):
         self._command(self._advance)
 
     def reset(self) -> None:
-        """Back to t = 0 and the initial positions (paused state is kept)."""
+        """Back to t = 0 and the initial positions (paused state is kept).  Refused (RuntimeError)
+        while a ``writer`` records the run: its step and t would go backwards in the file."""
+        if self.writer is not None:
+            raise RuntimeError("Reset is off while the run is written (--out): t would go backwards")
 
         def do():
             self.sim.reset()
@@ -197,7 +201,7 @@ class Viewer(Waitable):
                 self.set_playing(not self.playing)
             elif msg[0] == "step":
                 self.step_once()
-            elif msg[0] == "reset":
+            elif msg[0] == "reset" and self.writer is None:  # the button is disabled then
                 self.reset()
             elif msg[0] == "eps":
                 self.set_eps(msg[1])
@@ -368,7 +372,13 @@ class _LiveDisplay(Display):
         with gui.add_folder("run"):
             self.play_button = gui.add_button("Pause" if spec["playing"] else "Play")
             self.step_button = gui.add_button("Step")
-            self.reset_button = gui.add_button("Reset")
+            self.reset_button = gui.add_button(
+                "Reset",
+                disabled=spec["writing"],
+                hint="off while the run is written (--out): t would go backwards in the file"
+                if spec["writing"]
+                else None,
+            )
         with gui.add_folder("artificial pressure"):
             self.term = gui.add_checkbox("artificial term", spec["eps"] > 0)
             self.eps_slider = gui.add_slider("eps", 0.0, 1.0, 0.01, min(self.eps_on_value, 1.0))

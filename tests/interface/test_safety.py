@@ -162,3 +162,30 @@ def test_output_never_overwrites_the_restart_checkpoint(tmp_path, capsys):
 )
 def test_bad_options_are_one_line_exit_2(argv, needle, tmp_path, capsys):
     _refused(argv, capsys, needle, tmp_path)
+
+
+# -- the live viewer while it writes ---------------------------------------------------------------
+
+
+def test_reset_is_refused_while_writing(tmp_path, device):
+    """Reset would make step and t go backwards in --out: the viewer refuses it (the button is
+    disabled in the page) and the file's steps only grow."""
+    pytest.importorskip("viser")
+    from sphwarp import Simulation
+    from sphwarp.io import HDF5Writer, read_run
+    from sphwarp.ui.viewer import Viewer
+
+    sim = Simulation.from_scene("disk", {}, device=device)
+    out = tmp_path / "v.h5"
+    v = Viewer(sim, port=0, writer=HDF5Writer(out, sim), every=2, pause_at_step=6).start()
+    try:
+        deadline = time.monotonic() + 60
+        while sim.step_count < 6 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        with pytest.raises(RuntimeError, match="written"):
+            v.reset()
+    finally:
+        path = v.stop()
+    run = read_run(path)
+    steps = run["step"]
+    assert (steps[1:] > steps[:-1]).all() and steps[-1] == 6
