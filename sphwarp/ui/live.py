@@ -165,8 +165,27 @@ class Viewer(Waitable):
         self._commands.put(fn)
 
     def set_eps(self, eps: float) -> None:
-        """The artificial-pressure epsilon from the next step on (0: the term off)."""
-        self._command(lambda: self.sim.set_eps(eps))
+        """The artificial-pressure epsilon from the next step on (0: the term off); with a
+        ``writer``, each change is a row (t, step, eps) of the run file's ``eps_changes``."""
+
+        def do():
+            self.sim.set_eps(eps)
+            self._record_eps(float(eps))
+
+        self._command(do)
+
+    def _record_eps(self, eps: float) -> None:
+        f = getattr(self.writer, "f", None)
+        if f is None:
+            return
+        if "eps_changes" not in f:
+            ds = f.create_dataset("eps_changes", shape=(0, 3), maxshape=(None, 3), dtype="f8")
+            ds.attrs["columns"] = "t, step, eps (the value from this step on; set in the viewer)"
+        ds = f["eps_changes"]
+        k = ds.shape[0]
+        ds.resize(k + 1, axis=0)
+        ds[k] = (self.sim.t, self.sim.step_count, eps)
+        f.flush()
 
     def set_playing(self, playing: bool) -> None:
         self.playing = playing

@@ -189,3 +189,25 @@ def test_reset_is_refused_while_writing(tmp_path, device):
     run = read_run(path)
     steps = run["step"]
     assert (steps[1:] > steps[:-1]).all() and steps[-1] == 6
+
+
+def test_eps_changes_are_recorded(tmp_path, device):
+    pytest.importorskip("viser")
+    from sphwarp import Simulation
+    from sphwarp.io import HDF5Writer, read_run
+    from sphwarp.ui.viewer import Viewer
+
+    sim = Simulation.from_scene("disk", {}, device=device)
+    v = Viewer(sim, port=0, writer=HDF5Writer(tmp_path / "e.h5", sim), playing=False).start()
+    try:
+        v.set_eps(0.3)
+        v.step_once()
+        v.set_eps(0.0)
+        v.step_once()
+        deadline = time.monotonic() + 60
+        while sim.step_count < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        path = v.stop()
+    rows = read_run(path)["eps_changes"]
+    assert rows.tolist() == [[0.0, 0.0, 0.3], [rows[1, 0], 1.0, 0.0]] and rows[1, 0] > 0
