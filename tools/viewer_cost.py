@@ -43,18 +43,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from sphwarp.ui.display import HEADLESS_CHROMIUM_FLAGS
+
 CHROMIUM = os.environ.get("SPHWARP_CHROMIUM", "/usr/bin/chromium")
-# As the browser tests start it: no GPU, WebGL in software (SwiftShader), no background traffic.
-CHROMIUM_FLAGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--enable-unsafe-swiftshader",
-]
+CHROMIUM_FLAGS = list(HEADLESS_CHROMIUM_FLAGS)
 SETTLE_S = 0.6  # stepping before a window opens (the stream starts, or the browser goes idle)
 
 

@@ -23,6 +23,20 @@ from sphwarp.ui.colors import colormap
 
 MAX_POINTS = 500_000  # clouds above this are subsampled for display (the simulation is not)
 
+# Opening the viewer in a headless Chromium (the browser tests, tools/viewer_cost.py, scripted
+# screenshots): no GPU, WebGL in software (SwiftShader), no background traffic (which would try
+# to reach the internet).
+HEADLESS_CHROMIUM_FLAGS = (
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--enable-unsafe-swiftshader",
+)
+
 
 def import_viser() -> ModuleType:
     """The viser module, or a one-line RuntimeError saying how to install it."""

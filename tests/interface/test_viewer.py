@@ -19,6 +19,7 @@ import pytest
 
 from sphwarp import Simulation
 from sphwarp.analysis.metrics import clumping
+from sphwarp.ui.display import HEADLESS_CHROMIUM_FLAGS
 
 
 def default_sigint() -> None:
@@ -28,18 +29,7 @@ def default_sigint() -> None:
 
 
 CHROMIUM = os.environ.get("SPHWARP_CHROMIUM", "/usr/bin/chromium")
-# A headless Chromium on the viewer: no GPU, WebGL in software (SwiftShader), no background traffic
-# (which would try to reach the internet).
-CHROMIUM_FLAGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--enable-unsafe-swiftshader",
-]
+CHROMIUM_FLAGS = list(HEADLESS_CHROMIUM_FLAGS)
 
 try:
     from playwright.sync_api import sync_playwright
