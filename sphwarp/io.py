@@ -279,8 +279,8 @@ class HDF5Writer:
         if "S" in self.fields:
             data["S"] = sim.stresses()
         if self.rigid:
-            r = sim.rigid
-            data.update(rigid_x=r.q[:, :2], rigid_v=r.u[:, :2], rigid_angle=r.q[:, 2], rigid_omega=r.u[:, 2])
+            q, u = sim.rigid.coordinates()
+            data.update(rigid_x=q[:, :2], rigid_v=u[:, :2], rigid_angle=q[:, 2], rigid_omega=u[:, 2])
         data.update(h=sim.h, t=sim.t, step=sim.step_count)
         k = self.frames
         for name, value in data.items():

@@ -19,10 +19,22 @@ import warp as wp
 import sphwarp.checkpoint as checkpoint
 from sphwarp.config import Config, load_scene
 from sphwarp.core import integrators
+from sphwarp.core.clock import DT, Clock
 from sphwarp.core.evaluation import Physics, RightHandSide
-from sphwarp.core.graphs import StepGraphs, arrangement
+from sphwarp.core.graphs import (
+    FAULT,
+    HEALTH,
+    KEPT,
+    OVERFLOW,
+    REBUILDS,
+    STEPS,
+    StepGraphs,
+    arrangement,
+    close_step,
+)
 from sphwarp.core.health import HealthCheck, SimulationError
-from sphwarp.core.passes import Features, UncapturableError
+from sphwarp.core.integrators import DeviceDt
+from sphwarp.core.passes import Features
 from sphwarp.core.rigid import RigidBodies, update_body_maps
 from sphwarp.core.state import DeviceState
 from sphwarp.core.system import ParticleSystem
@@ -110,9 +122,13 @@ class Simulation:
         self.integrator = integrators.make_integrator(config.integrator, config.pc_evals)
         self.health = HealthCheck(p.x, p.v, config.h, config.c0, config.rho0, self.device)
         self.check_every = 1  # blow-up detection every step (0: off)
-        # steps replayed from captured graphs: on the CPU (on a GPU not yet measured)
-        use_graphs = self.device.is_cpu if graphs is None else bool(graphs)
-        self.graphs = StepGraphs(self.device) if use_graphs else None
+        self.clock = Clock(self.device)
+        # steps in one captured block at most (one host read per block); on the CPU fewer where
+        # the particles are many, so that a block (and the wait for a Ctrl-C) stays short
+        self.block_steps = 16 if not on_cpu else max(1, min(16, 500_000 // self.n))
+        # blocks of steps replayed from captured graphs where the scene allows (on by default)
+        use_graphs = True if graphs is None else bool(graphs)
+        self.graphs = StepGraphs(self.device, capacity=32) if use_graphs else None
         self.last_dt = 0.0
         self.reset()
         self.dt_limit0 = self.dt_limit()
@@ -288,8 +304,14 @@ class Simulation:
         c = self.config
         if c.dt is not None:
             return float(c.dt)
-        cmax, vmax = self.rhs.max_signal()
-        return float(c.cfl) * self.h / (cmax + vmax + 1.2 * (c.alpha * cmax + 2.0 * c.beta * vmax))
+        self.clock.set(self.t, 0.0, math.inf)
+        self._cfl_step(-math.inf)  # the same device kernel as a captured step's, so the same dt
+        return float(self.clock.read()[DT])
+
+    def _cfl_step(self, tol: float, status: wp.array | None = None) -> None:
+        c = self.config
+        signal = self.rhs.launch_signal()
+        self.clock.cfl_step(signal, float(c.cfl), self.h, float(c.alpha), float(c.beta), tol, status)
 
     def dt_limit(self) -> float:
         """A stable-step estimate: 0.4 h / (c_max (1 + 1.2 alpha) + 2.4 beta v_max) at the current state.
@@ -312,66 +334,138 @@ class Simulation:
 
     def step(self, n: int = 1, dt: float | None = None) -> None:
         """Advance ``n`` steps (of ``dt``, default :meth:`stable_dt`)."""
-        for _ in range(n):
+        self._steps(n, dt, math.inf)
+
+    def _steps(self, n: int, dt: float | None, t_end: float) -> int:
+        """Up to ``n`` steps (of ``dt``, else the scene's rule, not past ``t_end``): fewer only where
+        a CFL block reached ``t_end``.  Returns the steps done."""
+        done = 0
+        tol = 1e-9 * max(abs(t_end), 1.0) if t_end < math.inf else -math.inf
+        while done < n and t_end - self.t > tol:
             if self.sort_every and self.step_count % self.sort_every == 0:
                 self.sort_by_cell()
-            h = dt if dt is not None else self.stable_dt()
-            replayed = self._replay_step(h)
-            if not replayed:
-                self.derivatives_valid = self.integrator.step(self.system, h, self.derivatives_valid)
-                self.system.place_rigid()  # the integrator moved them as if free
-            self.t += h
-            self.step_count += 1
-            self.last_dt = h
-            if self.check_every and self.step_count % self.check_every == 0:
-                try:
-                    if replayed:  # the graph ran the check's passes: read their answer
-                        self.health.verdict(self.state, self.step_count, self.t, h, self.dt_limit0)
-                    else:
-                        self.check_health()
-                except SimulationError:
-                    self.rollback()  # leave the last good state in place
-                    raise
+            ran = self._replay_block(n - done, dt, t_end)
+            if ran < 0:  # a CFL block found t_end reached
+                break
+            if ran == 0:
+                h = dt if dt is not None else self.stable_dt()
+                self._plain_step(min(h, t_end - self.t))
+                ran = 1
+            done += ran
+        return done
 
-    def _replay_step(self, h: float) -> bool:
-        """One step replayed from a captured graph (:mod:`sphwarp.core.graphs`) where this scene
-        allows it: a fixed dt, no rigid bodies, h not following the spacing, a valid Verlet list
-        and an integrator that evaluates afresh every step.  False where it did not step."""
+    def _plain_step(self, h: float) -> None:
+        """One step launched kernel by kernel, deciding on the host."""
+        self.derivatives_valid = self.integrator.step(self.system, h, self.derivatives_valid)
+        self.system.place_rigid()  # the integrator moved them as if free
+        self._advance(h)
+        if self.check_every and self.step_count % self.check_every == 0:
+            try:
+                self.check_health()
+            except SimulationError:
+                self.rollback()  # leave the last good state in place
+                raise
+
+    def _advance(self, h: float) -> None:
+        self.t += h
+        self.step_count += 1
+        self.last_dt = h
+
+    def _block_length(self, n: int, dt: float | None) -> int:
+        """How many of the next ``n`` steps one captured block (:mod:`sphwarp.core.graphs`) can run:
+        0 where this scene or state needs the host inside a step.  A block needs the scene's own
+        dt rule (a fixed dt, or the CFL rule computed on the device), h not following the spacing,
+        a valid Verlet list and blow-up checks every step (or none); it ends before the next cell
+        sort."""
         c, nl = self.config, self.nlist
         if (
             self.graphs is None
-            or c.dt is None
-            or h != c.dt
-            or self.rigid is not None
+            or (dt is not None and dt != c.dt)
             or self.rhs.phys.follow
             or not self.rhs.phys.verlet
-            or self.integrator.evals != 2
-            or self.derivatives_valid
+            or self.check_every not in (0, 1)
             or nl.tolerance2(2.0 * self.h) is None
         ):
-            return False
-        rhs = self.rhs
-        key = (arrangement(self.state, nl, self.rhs.rows), h, self.h, self.dp, self.eps, nl.capacity)
+            return 0
+        # a power of two that divides the step's offset from the last sort: so blocks fall on the
+        # same offsets after every sort, and few distinct blocks are ever captured
+        offset = self.step_count % self.sort_every if self.sort_every else self.step_count
+        k = min(n, self.block_steps)
+        if self.sort_every:
+            k = min(k, self.sort_every - offset)
+        k = 1 << (k.bit_length() - 1)
+        while offset % k:
+            k //= 2
+        return k
 
-        def record() -> None:
-            rhs.capturing = rhs.split.capturing = True
-            try:
-                if self.integrator.step(self.system, h, False):
-                    raise UncapturableError("the integrator carries derivatives over")
+    def _replay_block(self, n: int, dt: float | None, t_end: float = math.inf) -> int:
+        """Up to ``n`` steps replayed from one captured block; the number of steps it advanced
+        (0: none, step plainly; -1: none, a CFL block found ``t_end`` reached)."""
+        k = self._block_length(n, dt)
+        if k == 0:
+            return 0
+        c, rhs, nl, graphs = self.config, self.rhs, self.nlist, self.graphs
+        fixed = c.dt is not None
+        h = float(c.dt) if fixed else DeviceDt(self.clock.array, DT)
+        tol = 1e-9 * max(abs(t_end), 1.0) if t_end < math.inf else -math.inf
+        status = graphs.status
+        valid = [self.derivatives_valid]  # the derivatives' validity before each recorded step
+        carries = self.integrator.evals == 1  # (the integrators that reuse derivatives across steps)
+        holders = [self.state] + ([self.rigid] if self.rigid is not None else [])
+        key = (arrangement(*holders, nl, rhs.rows), k, valid[0], c.dt, self.h, self.dp, self.eps)
+        key += (nl.capacity, self.check_every, tol)
+
+        def one_step() -> None:
+            valid.append(self.integrator.step(self.system, h, valid[-1]))
+            if valid[-1] != carries:
+                raise RuntimeError("integrator's evals do not tell whether it carries derivatives")
+            self.system.place_rigid()  # the integrator moved them as if free
+            if self.check_every:
                 self.health.launch(self.state)
-            finally:
-                rhs.capturing = rhs.split.capturing = False
+            # (checks off: no index is below 0, so the stale verdict never stops the block)
+            n_check = self.health.n if self.check_every else 0
+            close_step(status, self.health.bad, n_check, nl.overflow, self.clock.array)
 
-        if not self.graphs.run(key, self.state, record):
-            return False
-        if nl.moved_flag.numpy()[0]:
-            # The list went stale during the step: take it back and let the plain step redo it,
-            # checking (and rebuilding) at the same evaluations as it always does.
-            self.system.restore_start()
-            nl.moved_flag.zero_()
-            self.graphs.takebacks += 1
-            return False
-        return True
+        def record(step: Callable[[], None]) -> Callable[[], None]:
+            def recorded() -> None:
+                rhs.capturing, rhs.split.capturing = status, True
+                try:
+                    step()
+                finally:
+                    rhs.capturing, rhs.split.capturing = None, False
+
+            return recorded
+
+        prelude = None if fixed else (lambda: self._cfl_step(tol, status))
+        self.clock.set(self.t, float(c.dt) if fixed else 0.0, t_end)
+        result = graphs.run(key, holders, [record(one_step)] * k, prelude)
+        if result is None:
+            return 0
+        ran, fault = int(result[STEPS]), int(result[FAULT])
+        nl.builds += int(result[KEPT if fault == OVERFLOW else REBUILDS])
+        if fixed:
+            for _ in range(ran):
+                self._advance(c.dt)
+        elif ran:
+            t, last_dt, _ = self.clock.read()
+            self.t, self.step_count, self.last_dt = float(t), self.step_count + ran, float(last_dt)
+        if ran:
+            self.derivatives_valid = carries
+        if fault == OVERFLOW:
+            # the last step's list did not fit: take it back; the plain step redoes it, growing the list
+            self.rollback()
+            graphs.takebacks += 1
+            return ran - 1
+        if fault == HEALTH:
+            try:
+                self.health.verdict(self.state, self.step_count, self.t, self.last_dt, self.dt_limit0)
+            except SimulationError:
+                self.rollback()  # leave the last good state in place
+                raise
+            raise RuntimeError("a block stopped on a health fault that its verdict does not see")
+        if ran == 0 and not fixed:
+            return -1  # (the only way a CFL block runs no step: t_end reached)
+        return ran
 
     def check_health(self) -> None:
         """Raise :class:`SimulationError` if the state is not sane (:class:`HealthCheck`)."""
@@ -416,6 +510,18 @@ class Simulation:
             update_body_maps(self.state.perm, self._codes, self.state.kind, self.rigid)
 
     # -- the run loop ------------------------------------------------------------------------------
+    def _whole_steps_before(self, t_end: float) -> int:
+        """How many of the next steps (at most a block's) take the scene's fixed dt in full on the
+        way to ``t_end`` (0 with the CFL rule): the run loop's own float sums, done ahead."""
+        dt = self.config.dt
+        if dt is None:
+            return 0
+        t, k, tol = self.t, 0, 1e-9 * max(abs(t_end), 1.0)
+        while k < self.block_steps and t_end - t > tol and t_end - t >= dt:
+            t += dt
+            k += 1
+        return k
+
     def run(
         self,
         t_end: float | None = None,
@@ -427,8 +533,8 @@ class Simulation:
         """Run to ``t_end`` (default the scene's) or for ``steps`` steps.
 
         ``callback(sim)`` is called at the start, every ``every`` steps and at the end;
-        ``progress(sim, fraction)`` after every step.  With a fixed dt the last step is shortened
-        to land on ``t_end`` exactly.
+        ``progress(sim, fraction)`` after every block of steps (at most ``block_steps``).  With a
+        fixed dt the last step is shortened to land on ``t_end`` exactly.
         """
         if t_end is not None and steps is not None:
             raise ValueError("give t_end or steps, not both")
@@ -441,21 +547,30 @@ class Simulation:
             last_cb = self.step_count
         while True:
             if steps is not None:
-                if self.step_count - start_step >= steps:
+                n, dt = steps - (self.step_count - start_step), None
+                if n <= 0:
                     break
-                dt = None
-                frac = (self.step_count - start_step + 1) / steps
             else:
                 remaining = t_end - self.t
                 if remaining <= 1e-9 * max(abs(t_end), 1.0):
                     break
-                dt = min(self.stable_dt(), remaining)
-                frac = (self.t + dt - start_t) / max(t_end - start_t, 1e-300)
-            self.step(1, dt)
+                if self.config.dt is None:  # the CFL rule: blocks stop at t_end on the device
+                    n, dt = self.block_steps, None
+                else:
+                    n, dt = self._whole_steps_before(t_end), self.config.dt
+                    if n == 0:  # the last step, shortened to land on t_end
+                        n, dt = 1, remaining
+            if callback and every:
+                n = min(n, every - (self.step_count - start_step) % every)
+            # one block (or step), then progress
+            self._steps(max(1, self._block_length(n, dt)), dt, math.inf if steps is not None else t_end)
             if callback and every and (self.step_count - start_step) % every == 0:
                 callback(self)
                 last_cb = self.step_count
             if progress:
-                progress(self, frac)
+                if steps is not None:
+                    progress(self, (self.step_count - start_step) / steps)
+                else:
+                    progress(self, (self.t - start_t) / max(t_end - start_t, 1e-300))
         if callback and last_cb != self.step_count:
             callback(self)

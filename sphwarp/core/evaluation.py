@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from sphwarp.core.graphs import REBUILDS
 from sphwarp.core.kernels import cubic_w_np, kernel_norm
 from sphwarp.core.neighbors import NeighborList
 from sphwarp.core.passes import (
@@ -16,6 +17,7 @@ from sphwarp.core.passes import (
     HalfListRows,
     PairParams,
     Split,
+    UncapturableError,
     eos_kernel,
     extent_and_volume,
     finish_kernel,
@@ -106,8 +108,9 @@ class RightHandSide:
         self.half_lists = self.device.is_cpu if half_lists is None else bool(half_lists)
         # pair passes launched before the list check's answer (evaluate); pays where launches are async
         self.speculate = self.device.is_cuda
-        # while a step is captured into a graph (sphwarp.core.graphs): no host reads, no rebuild
-        self.capturing = False
+        # while a block of steps is recorded into a graph: the block's status array
+        # (sphwarp.core.graphs), where list rebuilds are counted; no host reads then
+        self.capturing: wp.array | None = None
         self.mat = material(phys.rho0, phys.c0, phys.gamma)
         self.g = wp.vec3(*(list(phys.g) + [0.0] * (3 - phys.dim)))
         self._eos = eos_kernel(phys.eos, phys.boundary)
@@ -175,19 +178,26 @@ class RightHandSide:
         else:
             limit2 = nl.tolerance2(support)
             if limit2 is None:
+                if self.capturing is not None:
+                    raise UncapturableError("the list must be valid when a block is recorded")
                 nl.rebuild(x, support)
         self.eos(rho, x, limit2)  # also checks the list, when it was not just built
-        # On a GPU the pair passes are launched before the check's answer arrives (so the device
-        # never waits for the host); if a particle has moved too far, the list is rebuilt and
-        # they run again, overwriting every output.  The CPU reads the answer first.
-        speculate = limit2 is not None and self.speculate
-        if limit2 is not None and not self.capturing:  # a captured step reads the flag after replay
+        if limit2 is not None and self.capturing is not None:
+            # inside a captured block the device decides: rebuild under a conditional node
+            nl.rebuild_if_moved(x, support, self.capturing, REBUILDS)
+            self.pair_passes(x, v, F, D, W, S, dS)
+        elif limit2 is not None:
+            # On a GPU the pair passes are launched before the check's answer arrives (so the
+            # device does not wait for the host); if a particle has moved too far, the list is
+            # rebuilt and they run again, overwriting every output.  The CPU reads the answer first.
             nl.request()
-            if not speculate and nl.moved():
+            if not self.speculate and nl.moved():
                 nl.rebuild(x, support)
-        self.pair_passes(x, v, F, D, W, S, dS)
-        if speculate and not self.capturing and nl.moved():
-            nl.rebuild(x, support)
+            self.pair_passes(x, v, F, D, W, S, dS)
+            if self.speculate and nl.moved():
+                nl.rebuild(x, support)
+                self.pair_passes(x, v, F, D, W, S, dS)
+        else:
             self.pair_passes(x, v, F, D, W, S, dS)
         if self.rigid is not None:
             self.rigid.accelerations(x, self.state.m, F, self.rigid.A if A is None else A)
@@ -214,11 +224,15 @@ class RightHandSide:
     # -- reductions ------------------------------------------------------------------------------------
     def max_signal(self) -> tuple[float, float]:
         """(max c_s, max |v|) at the current state, for the time-step rules."""
+        cmax, vmax, _ = (float(r) for r in self.launch_signal().numpy())
+        return cmax, vmax
+
+    def launch_signal(self) -> wp.array:
+        """The device pass of :meth:`max_signal`: its answer (c_max, v_max, -) stays on the device."""
         self._reduce.zero_()
         s = self.state
         wp.launch(self._signal, s.n, inputs=[s.v, s.rho, self.mat, self._reduce], device=self.device)
-        cmax, vmax, _ = (float(r) for r in self._reduce.numpy())
-        return cmax, vmax
+        return self._reduce
 
     def follow_expansion(self, x: wp.array, rho: wp.array) -> None:
         """One global h = h_over_dp x the current mean spacing, dp in W(dp) = that spacing.

@@ -1,29 +1,81 @@
-"""Whole steps captured once into a Warp graph and replayed (APIC replay on the CPU, a CUDA graph
-on a GPU), so that a small scene's step costs its kernels, not one Python launch per kernel.
+"""Blocks of whole steps captured once into a Warp graph and replayed (APIC replay on the CPU, a
+CUDA graph on a GPU), so that a small scene's step costs its kernels, not one Python launch per
+kernel and a host round trip per decision.
 
-A captured step is the integrator's kernels and the health check's, with every pointer and
-scalar baked in.  So a graph is kept per *arrangement*: the data pointers and shapes of the
-state's arrays (the integrators exchange x and x0 every step, the cell sort exchanges more), of
-the neighbour list and of the half lists' rows, and the scalars of the launches (dt, h, dp, eps).
-Capturing runs nothing: the step's Python side (the exchanges of the arrays) happens once while
-recording, is undone, and is applied again after every replay, exactly as a plain step applies
-it.  A replay therefore computes bit for bit what the plain step computes.
+A block is k steps, each under a device-side condition (``wp.capture_if`` on ``status[GO]``):
+a step runs only while every step before it in the block was sane.  Inside a step, the Verlet
+list's validity is decided on the device too (the right-hand side puts its rebuild under
+``wp.capture_if`` on the list's moved flag), and the step ends with :func:`close_step`, which
+counts it and, if the health check found a bad value or the rebuilt list overflowed its capacity,
+clears ``GO`` so that the rest of the block does nothing.  So the host reads five ints per block,
+and after a failure the state is exactly the one a plain step-by-step run would have stopped at.
 
-What a captured step cannot do is decide on the host: it assumes the Verlet list stays valid
-(the caller reads the list's moved flag after the replay and, if it is set, takes the step back
-and does it the plain way, with a rebuild), and it cannot split a pass over CPU threads
-(:class:`~sphwarp.core.passes.UncapturableError`: such an arrangement is remembered and stepped
-the plain way).
+Every pointer and scalar is baked into a graph, so one is kept per *arrangement*: the data
+pointers and shapes of the arrays (the integrators exchange x and x0 every step, the cell sort
+exchanges more), the block's length and the launches' scalars.  Recording runs nothing: the
+steps' Python side (the exchanges) happens once while recording and is undone; after a replay
+the exchanges of the steps that ran are applied, as plain steps would have applied them.  A
+replay therefore computes bit for bit what plain steps compute.
+
+A block cannot split a pass over CPU threads (:class:`~sphwarp.core.passes.UncapturableError`:
+such an arrangement is remembered and stepped the plain way).
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Sequence
 
+import numpy as np
 import warp as wp
 
 from sphwarp.core.passes import UncapturableError
+
+wp.set_module_options({"enable_backward": False})
+
+# status: [GO, STEPS (run in this block), FAULT, REBUILDS (of the list in this block), and KEPT:
+# the rebuilds of the steps before the last (those that stand when the last is taken back)]
+GO, STEPS, FAULT, REBUILDS, KEPT = 0, 1, 2, 3, 4
+HEALTH, OVERFLOW = 1, 2  # FAULT codes: the health check failed; the list overflowed its capacity
+
+
+@wp.kernel
+def _open_block(status: wp.array(dtype=int)):
+    status[GO] = 1
+    status[STEPS] = 0
+    status[FAULT] = 0
+    status[REBUILDS] = 0
+    status[KEPT] = 0
+
+
+@wp.kernel
+def _close_step(
+    bad: wp.array(dtype=int),
+    n: int,
+    overflow: wp.array(dtype=int),
+    status: wp.array(dtype=int),
+    clock: wp.array(dtype=wp.float64),
+):
+    status[STEPS] = status[STEPS] + 1
+    clock[0] = clock[0] + clock[1]  # t += dt (sphwarp.core.clock)
+    fault = int(0)
+    for k in range(bad.shape[0]):
+        if bad[k] < n:
+            fault = HEALTH
+    if overflow[0] != 0:
+        fault = OVERFLOW  # first: the step is taken back and redone with a larger list
+    if fault != 0:
+        status[GO] = 0
+        status[FAULT] = fault
+    else:
+        status[KEPT] = status[REBUILDS]
+
+
+def close_step(status: wp.array, bad: wp.array, n: int, overflow: wp.array, clock: wp.array) -> None:
+    """The last launch of a step in a block: count it, advance the clock's t by its dt; stop the
+    block on a bad state (``bad``: the health check's first bad particle per cause, ``n`` where
+    none) or an overflowed list."""
+    wp.launch(_close_step, 1, inputs=[bad, n, overflow, status, clock], device=status.device)
 
 
 def array_refs(obj) -> dict[str, wp.array]:
@@ -37,43 +89,70 @@ def arrangement(*objs) -> tuple:
 
 
 class StepGraphs:
-    """Captured steps by arrangement, at most ``capacity`` of them (the oldest is dropped)."""
+    """Captured blocks by arrangement, at most ``capacity`` of them (the oldest is dropped)."""
 
     def __init__(self, device, capacity: int = 8):
         self.device = device
         self.capacity = capacity
+        self.status = wp.zeros(5, dtype=int, device=device)
         self._graphs: OrderedDict = OrderedDict()
         self.captures = 0
-        self.replays = 0
-        self.takebacks = 0  # replayed steps taken back because the list went stale (counted by the caller)
+        self.replays = 0  # blocks replayed
+        self.steps = 0  # steps run inside replayed blocks
+        self.takebacks = 0  # steps taken back because their list overflowed (counted by the caller)
 
-    def run(self, key: Hashable, state, record: Callable[[], None]) -> bool:
-        """Replay the graph of ``key`` (capturing ``record()`` first if there is none), then
-        exchange ``state``'s arrays as the recorded step did.  False, with nothing run, where the
-        step cannot be captured (remembered for ``key``)."""
+    def run(
+        self,
+        key: Hashable,
+        holders: Sequence,
+        steps: Sequence[Callable[[], None]],
+        prelude: Callable[[], None] | None = None,
+    ) -> np.ndarray | None:
+        """Replay the block of ``key``, capturing it first if there is none: ``steps`` are
+        callables each recording one step's launches, ``prelude`` (if given) records launches that
+        run before each step's condition is read (e.g. the CFL rule, which may stop the block).
+        Then exchange the arrays of ``holders`` (objects holding the state's arrays) as the steps
+        that ran did.  Returns the status read back (:data:`GO`, :data:`STEPS`, :data:`FAULT`,
+        :data:`REBUILDS`, :data:`KEPT`), or None, with nothing run, where the block cannot be
+        captured (remembered for ``key``)."""
         entry = self._graphs.get(key, ())
         if entry is None:
-            return False
+            return None
         if not entry:
-            before = array_refs(state)
-            wp.capture_begin(device=self.device)
-            try:
-                record()
-            except UncapturableError:
-                entry = None
-            finally:
-                graph = wp.capture_end(device=self.device)
-                after = array_refs(state)
-                vars(state).update(before)  # recording ran nothing: the arrays are as they were
-            self._graphs[key] = entry if entry is None else (graph, after)
+            entry = self._capture(holders, steps, prelude)
+            self._graphs[key] = entry
             if len(self._graphs) > self.capacity:
                 self._graphs.popitem(last=False)
             if entry is None:
-                return False
+                return None
             self.captures += 1
-            entry = self._graphs[key]
-        graph, after = entry
+        graph, afters = entry
         wp.capture_launch(graph)
-        vars(state).update(after)
+        status = self.status.numpy().copy()  # the block's one host read (waits for the block)
+        ran = int(status[STEPS])
+        if ran:
+            for holder, refs in zip(holders, afters[ran - 1], strict=True):
+                vars(holder).update(refs)
         self.replays += 1
-        return True
+        self.steps += ran
+        return status
+
+    def _capture(self, holders: Sequence, steps: Sequence[Callable[[], None]], prelude):
+        before = [array_refs(h) for h in holders]
+        afters = []
+        graph = None
+        wp.capture_begin(device=self.device)
+        try:
+            wp.launch(_open_block, 1, inputs=[self.status], device=self.device)
+            for step in steps:
+                if prelude is not None:
+                    prelude()
+                wp.capture_if(self.status, on_true=step)  # status[GO] is its first element
+                afters.append([array_refs(h) for h in holders])
+        except UncapturableError:
+            afters = None
+        finally:
+            graph = wp.capture_end(device=self.device)
+            for holder, refs in zip(holders, before, strict=True):
+                vars(holder).update(refs)  # recording ran nothing: the arrays are as they were
+        return None if afters is None else (graph, afters)

@@ -65,7 +65,7 @@ class HealthCheck:
         self.vmax = 10.0 * (c0 + float(np.max(np.linalg.norm(v, axis=1))))
         self.rho_range = (0.01 * rho0, 100.0 * rho0)
         self.n = n
-        self._bad = wp.zeros(5, dtype=int, device=device)
+        self.bad = wp.zeros(5, dtype=int, device=device)
 
     def check(self, state: DeviceState, step: int, t: float, dt: float, dt_bound: float) -> None:
         """Raise :class:`SimulationError` naming the cause, particle, step and time if the state
@@ -76,17 +76,17 @@ class HealthCheck:
 
     def launch(self, state: DeviceState) -> None:
         """The check's device passes alone (they can be part of a captured step)."""
-        self._bad.fill_(self.n)
+        self.bad.fill_(self.n)
         lo, hi = self.rho_range
-        inputs = [state.x, state.v, state.rho, lo, hi, self.vmax, self.lo, self.hi, self._bad]
+        inputs = [state.x, state.v, state.rho, lo, hi, self.vmax, self.lo, self.hi, self.bad]
         wp.launch(_health, self.n, inputs=inputs, device=state.device)
         if state.solid:  # on the device: copying S to the host was most of a 4M-particle GPU step
-            wp.launch(_health_stress, self.n, inputs=[state.S, self._bad], device=state.device)
+            wp.launch(_health_stress, self.n, inputs=[state.S, self.bad], device=state.device)
 
     def verdict(self, state: DeviceState, step: int, t: float, dt: float, dt_bound: float) -> None:
         """Read the result of :meth:`launch` (see :meth:`check`)."""
         lo, hi = self.rho_range
-        bad = self._bad.numpy()
+        bad = self.bad.numpy()
         if np.all(bad >= self.n):
             return
         cause = int(np.argmax(bad < self.n))

@@ -17,10 +17,83 @@ hold the right-hand side at the current state, and returns whether they do after
 from functools import cache
 from typing import Protocol
 
-import numpy as np
 import warp as wp
 
 wp.set_module_options({"enable_backward": False})
+
+
+class DeviceDt:
+    """A time step held on the device, in ``clock[index]`` (float64), written there by a kernel
+    of the same captured step (the CFL rule): the integrators' lines multiply it like a number,
+    ``0.5 * dt * dt``, building a :class:`Coefficient`."""
+
+    def __init__(self, clock: wp.array, index: int):
+        self.clock, self.index = clock, index
+
+    def __mul__(self, other):
+        return Coefficient(self.clock, self.index, float(other), 1) if _number(other) else NotImplemented
+
+    __rmul__ = __mul__
+
+
+class Coefficient:
+    """``scale * dt**power`` with dt on the device (:class:`DeviceDt`)."""
+
+    def __init__(self, clock: wp.array, index: int, scale: float, power: int):
+        self.clock, self.index, self.scale, self.power = clock, index, scale, power
+
+    def __mul__(self, other):
+        if isinstance(other, DeviceDt):
+            return Coefficient(self.clock, self.index, self.scale, self.power + 1)
+        return (
+            Coefficient(self.clock, self.index, self.scale * float(other), self.power)
+            if _number(other)
+            else NotImplemented
+        )
+
+    __rmul__ = __mul__
+
+
+def _number(x) -> bool:
+    return isinstance(x, (int, float))
+
+
+@wp.struct
+class Coef:
+    """A kernel's coefficient: ``scale * clock[index]**power`` in float64 (``power`` 0: the
+    constant ``scale``).  So a step with dt on the device and one with dt from the host compute
+    the same coefficient, rounded once to the arrays' precision."""
+
+    scale: wp.float64
+    power: int
+    index: int
+
+
+@wp.func
+def coef_value(k: Coef, clock: wp.array(dtype=wp.float64)):
+    c = k.scale
+    for _ in range(k.power):
+        c = c * clock[k.index]
+    return c
+
+
+def _coef(c, clock: wp.array) -> tuple[Coef, wp.array]:
+    """A host number or a device-dt :class:`Coefficient` as the kernels take it."""
+    k = Coef()
+    if isinstance(c, DeviceDt):
+        c = Coefficient(c.clock, c.index, 1.0, 1)
+    if isinstance(c, Coefficient):
+        k.scale, k.power, k.index = c.scale, c.power, c.index
+        return k, c.clock
+    k.scale, k.power, k.index = float(c), 0, 0
+    return k, clock
+
+
+def _no_clock(device) -> wp.array:
+    return _NO_CLOCK.setdefault(str(device), wp.zeros(1, dtype=wp.float64, device=device))
+
+
+_NO_CLOCK: dict[str, wp.array] = {}
 
 
 @cache
@@ -28,19 +101,27 @@ def _lincomb_kernel(dtype):
     """out = a + cb b + cc c for arrays of ``dtype``: one concrete kernel per type, not one generic
     kernel (Warp 1.19's CPU graph capture replays a generic kernel's overloads with one of them).
     The annotations must name ``dtype`` when the kernel is defined: this module therefore has no
-    ``from __future__ import annotations``."""
+    ``from __future__ import annotations``.  The coefficients are float32 for float32 arrays and
+    float64 for the rigid bodies' float64 coordinates."""
+    wide = dtype == wp.vec3d
 
     @wp.kernel(module="unique", enable_backward=False)
     def lincomb_kernel(
         out: wp.array(dtype=dtype),
         a: wp.array(dtype=dtype),
         b: wp.array(dtype=dtype),
-        cb: float,
+        kb: Coef,
         c: wp.array(dtype=dtype),
-        cc: float,
+        kc: Coef,
+        clock: wp.array(dtype=wp.float64),
     ):
         i = wp.tid()
-        out[i] = a[i] + cb * b[i] + cc * c[i]
+        if wp.static(wide):
+            out[i] = a[i] + coef_value(kb, clock) * b[i] + coef_value(kc, clock) * c[i]
+        else:
+            cb = wp.float32(coef_value(kb, clock))
+            cc = wp.float32(coef_value(kc, clock))
+            out[i] = a[i] + cb * b[i] + cc * c[i]
 
     return lincomb_kernel
 
@@ -64,14 +145,17 @@ def _drift_kernel(xsph: bool):
         x_c: wp.array(dtype=wp.vec3),
         v: wp.array(dtype=wp.vec3),
         dv: wp.array(dtype=wp.vec3),
-        cv: float,
+        kv: Coef,
         f: wp.array(dtype=wp.vec3),
-        cf: float,
+        kf: Coef,
+        clock: wp.array(dtype=wp.float64),
     ):
         i = wp.tid()
         w = v[i]
         if wp.static(xsph):
             w = w + dv[i]
+        cv = wp.float32(coef_value(kv, clock))
+        cf = wp.float32(coef_value(kf, clock))
         s, e = _two_sum(x[i], cv * w + cf * f[i] + x_c[i])
         out[i] = s
         out_c[i] = e
@@ -82,16 +166,29 @@ def _drift_kernel(xsph: bool):
 _DRIFT = {False: _drift_kernel(False), True: _drift_kernel(True)}
 
 
-def lincomb(out, a, b, cb: float, c, cc: float) -> None:
-    """out = a + cb * b + cc * c, elementwise (``out`` may alias ``a``); device or host arrays."""
-    if isinstance(out, np.ndarray):  # a rigid body's generalised coordinates (float64, host)
-        out[...] = a + cb * b + cc * c
-        return
-    kernel = _lincomb_kernel(out.dtype)
-    wp.launch(kernel, dim=out.shape[0], inputs=[out, a, b, float(cb), c, float(cc)], device=out.device)
+def _launch_combination(kernel, out, arrays_and_coefs: list) -> None:
+    """Launch ``kernel`` over ``out`` with arrays and coefficients in order (each coefficient a
+    host number or a device-dt one), then the clock they read (one per launch)."""
+    clock = _no_clock(out.device)
+    inputs = []
+    for item in arrays_and_coefs:
+        if isinstance(item, wp.array) or item is None:
+            inputs.append(item)
+        else:
+            k, clk = _coef(item, clock)
+            if clk is not clock:
+                clock = clk
+            inputs.append(k)
+    wp.launch(kernel, dim=out.shape[0], inputs=[*inputs, clock], device=out.device)
 
 
-def move(out, out_c, x, x_c, v, dv, cv: float, f, cf: float) -> None:
+def lincomb(out, a, b, cb, c, cc) -> None:
+    """out = a + cb * b + cc * c, elementwise (``out`` may alias ``a``); the coefficients host
+    numbers or device-dt ones (:class:`DeviceDt`)."""
+    _launch_combination(_lincomb_kernel(out.dtype), out, [out, a, b, cb, c, cc])
+
+
+def move(out, out_c, x, x_c, v, dv, cv, f, cf) -> None:
     """out = x + cv (v + dv) + cf f: a drift with velocity v plus the XSPH correction dv (or None).
 
     Compensated (Kahan) summation: a position is the float32 pair (x, x_c), x_c holding the
@@ -99,14 +196,15 @@ def move(out, out_c, x, x_c, v, dv, cv: float, f, cf: float) -> None:
     step (the 1D expansion at dp = 0.00625, dt = 0.05 dp: |x| / dp ~ 1700 and 7232 steps; plain
     float32 sums pair the chain up, velocity error 12 %; README, `bench accuracy`).  The pair loop
     reads x alone.
-    ``out``/``out_c`` may alias ``x``/``x_c``.  Host float64 arrays (rigid bodies) need no
-    compensation (``out_c``, ``x_c`` None).
+    ``out``/``out_c`` may alias ``x``/``x_c``.  The rigid bodies' float64 coordinates need no
+    compensation (``out_c``, ``x_c`` None): a plain float64 combination.
     """
-    if isinstance(out, np.ndarray):
-        out[...] = x + cv * v + cf * f
+    if out_c is None:
+        lincomb(out, x, v, cv, f, cf)
         return
-    inputs = [out, out_c, x, x_c, v, v if dv is None else dv, float(cv), f, float(cf)]
-    wp.launch(_DRIFT[dv is not None], dim=out.shape[0], inputs=inputs, device=out.device)
+    _launch_combination(
+        _DRIFT[dv is not None], out, [out, out_c, x, x_c, v, v if dv is None else dv, cv, f, cf]
+    )
 
 
 class System(Protocol):

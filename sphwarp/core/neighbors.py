@@ -63,6 +63,7 @@ def _build_list(
     counts: wp.array(dtype=int),
     nbrs: wp.array(dtype=int),
     most: wp.array(dtype=int),
+    overflow: wp.array(dtype=int),
 ):
     a = wp.tid()
     n = x.shape[0]
@@ -79,6 +80,13 @@ def _build_list(
             c += 1
     counts[a] = wp.min(c, capacity)
     wp.atomic_max(most, 0, c)
+    if c > capacity:  # rare: a plain store
+        overflow[0] = 1
+
+
+@wp.kernel
+def _increment(counter: wp.array(dtype=int), slot: int):
+    counter[slot] = counter[slot] + 1
 
 
 @wp.func
@@ -206,6 +214,7 @@ class NeighborList:
         self.x_ref = wp.zeros(1, dtype=wp.vec3, device=self.device)
         self._most = wp.zeros(1, dtype=int, device=self.device)
         self.moved_flag = wp.zeros(1, dtype=int, device=self.device)
+        self.overflow = wp.zeros(1, dtype=int, device=self.device)  # a build found more than capacity
         # the flag's host copy: pinned, so reading it waits only for the pass that set it
         self._moved_host = None
         self._moved_event = None
@@ -254,32 +263,50 @@ class NeighborList:
         self.builds = int(scalars["nl_builds"])
 
     def build(self, x: wp.array, radius: float) -> None:
-        """All pairs closer than ``radius`` at positions ``x``."""
+        """All pairs closer than ``radius`` at positions ``x`` (the capacity grows to fit)."""
         if self.counts.shape[0] != self.n:
             self.counts = wp.zeros(self.n, dtype=int, device=self.device)
             self.x_ref = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
-        self.grid.build(x, radius)
         while True:
-            self._most.zero_()
-            wp.launch(
-                _build_list,
-                self.n,
-                inputs=[self.grid.id, x, radius, int(self.half), self.capacity, self.col_major, self.counts]
-                + [self.nbrs, self._most],
-                device=self.device,
-            )
+            self._fill(x, radius)
             most = int(self._most.numpy()[0])
             if most <= self.capacity:
                 break
             self.capacity = int(math.ceil(1.25 * most)) + 1
             self.nbrs = wp.zeros(self.n * self.capacity, dtype=int, device=self.device)
-        wp.copy(self.x_ref, x)
+        self.overflow.zero_()
         if self.device.is_cpu:  # (a GPU does not split its passes: no host copy there)
             self.entries = int(self.counts.numpy().sum())
-        self.moved_flag.zero_()
         self.radius = float(radius)
         self.valid = True
         self.builds += 1
+
+    def _fill(self, x: wp.array, radius: float) -> None:
+        """The grid and the list at the current capacity (``overflow`` set if it does not fit)."""
+        self.grid.build(x, radius)
+        self._most.zero_()
+        wp.launch(
+            _build_list,
+            self.n,
+            inputs=[self.grid.id, x, radius, int(self.half), self.capacity, self.col_major, self.counts]
+            + [self.nbrs, self._most, self.overflow],
+            device=self.device,
+        )
+        wp.copy(self.x_ref, x)
+        self.moved_flag.zero_()
+
+    def rebuild_if_moved(self, x: wp.array, support: float, counter: wp.array, slot: int) -> None:
+        """Inside a captured graph: rebuild the list at its capacity if the last check set the
+        moved flag (a device-side condition), counting the rebuild in ``counter[slot]``; one that
+        does not fit sets ``overflow`` (the caller then takes the step back)."""
+
+        def rebuild() -> None:
+            self._fill(x, self.radius)
+            wp.launch(_increment, 1, inputs=[counter, slot], device=self.device)
+
+        if support * (1.0 + self.skin) != self.radius:
+            raise ValueError("a captured rebuild keeps the list's radius")
+        wp.capture_if(self.moved_flag, on_true=rebuild)
 
     def tolerance2(self, support: float) -> float | None:
         """Squared displacement the list tolerates for ``support``; None if it must be rebuilt."""

@@ -12,10 +12,10 @@ rigidly on it, r_j = X + R(theta) r_j0, v_j = V + omega x (r_j - X).
 M and I are the body's own (from its size and weight), not the sum of the particles' SPH masses.
 
 The generalised coordinates q = (X, Y, theta), velocities u = (V_x, V_y, omega) and accelerations
-A = (F/M + g, tau/I) are float64 host arrays: there are few bodies, and float64 keeps a free fall
-exact to round-off.  The integrators advance them with the same lines as the particles
-(:meth:`sphwarp.simulation.Simulation.motions`).  Sums run over each body's particles in a fixed
-order in one thread, so results are deterministic on every device.
+A = (F/M + g, tau/I) are float64 device arrays (float64 keeps a free fall exact to round-off), so
+a step never waits for the host.  The integrators advance them with the same lines as the
+particles (:meth:`sphwarp.core.system.ParticleSystem.motions`).  Sums run over each body's
+particles in a fixed order in one thread, so results are deterministic on every device.
 """
 
 from __future__ import annotations
@@ -71,16 +71,21 @@ def _pose(
 
 
 @wp.kernel
-def _force_torque(
+def _accelerations(
     start: wp.array(dtype=int),
     slot: wp.array(dtype=int),
     x: wp.array(dtype=wp.vec3),
     m: wp.array(dtype=float),
     acc: wp.array(dtype=wp.vec3),
     q: wp.array(dtype=wp.vec3d),
+    mass: wp.array(dtype=wp.float64),
+    inertia: wp.array(dtype=wp.float64),
+    g: wp.vec3d,
+    free: wp.array(dtype=wp.vec3d),
     out: wp.array(dtype=wp.vec3d),
 ):
-    """out[b] = (F_x, F_y, tau): the fluid's (and walls') force and torque on body b."""
+    """out[b] = (F_x / M + g_x, F_y / M + g_y, tau / I), zero on a held degree of freedom: from
+    the fluid's (and walls') force F and torque tau on body b."""
     b = wp.tid()
     qb = q[b]
     fx = wp.float64(0.0)
@@ -96,7 +101,8 @@ def _force_torque(
         fx += gx
         fy += gy
         tau += rx * gy - ry * gx
-    out[b] = wp.vec3d(fx, fy, tau)
+    a = wp.vec3d(fx / mass[b] + g[0], fy / mass[b] + g[1], tau / inertia[b])
+    out[b] = wp.cw_mul(a, free[b])
 
 
 def box_bottom(y, angle, half_size) -> np.ndarray:
@@ -114,7 +120,8 @@ def update_body_maps(perm: wp.array, codes: wp.array, kind: wp.array, rigid: Rig
 
 
 class RigidBodies:
-    """The rigid bodies of a scene: host state q, u, A (float64) and the device maps to their particles."""
+    """The rigid bodies of a scene: their state q, u, A (float64, on the device) and the maps to
+    their particles."""
 
     def __init__(self, p: Particles, g, device):
         if p.dim != 2:
@@ -122,11 +129,11 @@ class RigidBodies:
         bodies = p.rigid
         self.device = device
         self.count = len(bodies)
-        self.mass = np.array([b.mass for b in bodies], dtype=np.float64)
-        self.inertia = np.array([b.inertia for b in bodies], dtype=np.float64)
-        self.g = np.array([g[0], g[1], 0.0], dtype=np.float64)
+        mass = np.array([b.mass for b in bodies], dtype=np.float64)
+        inertia = np.array([b.inertia for b in bodies], dtype=np.float64)
+        self.g = wp.vec3d(float(g[0]), float(g[1]), 0.0)
         self.half_size = np.array([b.half_size for b in bodies], dtype=np.float64)
-        self.free = np.array([b.dofs for b in bodies], dtype=np.float64)
+        free = np.array([b.dofs for b in bodies], dtype=np.float64)
         self.first = bodies[0].first
         n_rigid = sum(b.count for b in bodies)
         if bodies[-1].first + bodies[-1].count != p.n:
@@ -152,48 +159,32 @@ class RigidBodies:
         self.owner = wp.array(owner, dtype=int, device=device)
         self.start = wp.array(np.array(start, dtype=np.int32), dtype=int, device=device)
         self.slot = wp.zeros(n_rigid, dtype=int, device=device)
-        self._q = wp.zeros(self.count, dtype=wp.vec3d, device=device)
-        self._u = wp.zeros(self.count, dtype=wp.vec3d, device=device)
-        self._ft = wp.zeros(self.count, dtype=wp.vec3d, device=device)
-        shape = (self.count, 3)
-        self.q, self.u = np.zeros(shape), np.zeros(shape)
-        self.q0, self.u0 = np.zeros(shape), np.zeros(shape)
-        self.A0, self.A = np.zeros(shape), np.zeros(shape)
+        self.mass = wp.array(mass, dtype=wp.float64, device=device)
+        self.inertia = wp.array(inertia, dtype=wp.float64, device=device)
+        self.free = wp.array(free, dtype=wp.vec3d, device=device)
+
+        def vec():
+            return wp.zeros(self.count, dtype=wp.vec3d, device=device)
+
+        self.q, self.u, self.q0, self.u0, self.A0, self.A = (vec() for _ in range(6))
         self.reset()
 
     def reset(self) -> None:
-        self.q[:] = self.q_init
-        self.u[:] = self.u_init
-        self.A0[:] = 0.0
-        self.A[:] = 0.0
+        self.q.assign(self.q_init)
+        self.u.assign(self.u_init)
+        self.A0.zero_()
+        self.A.zero_()
 
     def pose(self, x: wp.array, v: wp.array) -> None:
         """Put every rigid particle on its body at the current q, u."""
-        self._q.assign(self.q)
-        self._u.assign(self.u)
-        wp.launch(
-            _pose,
-            self.slot.shape[0],
-            inputs=[self.slot, self.owner, self.r0, self._q, self._u, x, v],
-            device=self.device,
-        )
+        inputs = [self.slot, self.owner, self.r0, self.q, self.u, x, v]
+        wp.launch(_pose, self.slot.shape[0], inputs=inputs, device=self.device)
 
-    def accelerations(self, x: wp.array, m: wp.array, acc: wp.array, out: np.ndarray) -> None:
-        """out = (F/M + g, tau/I) per body from the particles' pair accelerations ``acc``.
-
-        The lever arms are taken from the pose of the last :meth:`pose` (which
-        ``Simulation.evaluate`` calls first), whose q is already on the device.
-        """
-        wp.launch(
-            _force_torque,
-            self.count,
-            inputs=[self.start, self.slot, x, m, acc, self._q, self._ft],
-            device=self.device,
-        )
-        ft = self._ft.numpy().astype(np.float64)
-        out[:, :2] = ft[:, :2] / self.mass[:, None] + self.g[:2]
-        out[:, 2] = ft[:, 2] / self.inertia
-        out *= self.free  # a held degree of freedom does not accelerate
+    def accelerations(self, x: wp.array, m: wp.array, acc: wp.array, out: wp.array) -> None:
+        """out = (F/M + g, tau/I) per body from the particles' pair accelerations ``acc``, with the
+        lever arms from the current pose (which ``RightHandSide.evaluate`` puts the particles on first)."""
+        inputs = [self.start, self.slot, x, m, acc, self.q, self.mass, self.inertia, self.g, self.free, out]
+        wp.launch(_accelerations, self.count, inputs=inputs, device=self.device)
 
     def swap(self) -> None:
         self.A0, self.A = self.A, self.A0
@@ -202,14 +193,24 @@ class RigidBodies:
         self.q0, self.q = self.q, self.q0
         self.u0, self.u = self.u, self.u0
 
+    def restore_start(self) -> None:
+        """Back to the step's start (q0, u0)."""
+        wp.copy(self.q, self.q0)
+        wp.copy(self.u, self.u0)
+
+    def coordinates(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q, u) on the host: (B, 3) float64 each, (X, Y, theta) and (V_x, V_y, omega)."""
+        return self.q.numpy().astype(np.float64), self.u.numpy().astype(np.float64)
+
     def bottom(self) -> np.ndarray:
         """Lowest point of each (box-shaped) body (:func:`box_bottom`)."""
-        return box_bottom(self.q[:, 1], self.q[:, 2], self.half_size)
+        q = self.q.numpy()
+        return box_bottom(q[:, 1], q[:, 2], self.half_size)
 
     def state(self) -> dict:
-        return {"q": self.q.copy(), "u": self.u.copy(), "A0": self.A0.copy()}
+        return {"q": self.q.numpy().copy(), "u": self.u.numpy().copy(), "A0": self.A0.numpy().copy()}
 
     def load(self, d: dict) -> None:
-        self.q[:] = d["q"]
-        self.u[:] = d["u"]
-        self.A0[:] = d["A0"]
+        self.q.assign(np.asarray(d["q"], dtype=np.float64))
+        self.u.assign(np.asarray(d["u"], dtype=np.float64))
+        self.A0.assign(np.asarray(d["A0"], dtype=np.float64))

@@ -58,6 +58,5 @@ class ParticleSystem:
         """Back to the start of the last step (particles and bodies)."""
         self.state.restore_start()
         if self.rigid is not None:
-            self.rigid.q[:] = self.rigid.q0
-            self.rigid.u[:] = self.rigid.u0
+            self.rigid.restore_start()
             self.rigid.pose(self.state.x, self.state.v)

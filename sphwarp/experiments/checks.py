@@ -193,10 +193,11 @@ def box_tank(
         next_t[0] += frame_dt
         x = s.positions()
         r = s.rigid
-        right = r.q[0, 0] + r.half_size[0, 0]
+        q = r.coordinates()[0]
+        right = q[0, 0] + r.half_size[0, 0]
         cx, ch = bt.crest(x, body, right + c.dp)
-        for key, val in (("t", s.t), ("bottom", r.bottom()[0]), ("x", r.q[0, 0]), ("y", r.q[0, 1]),
-                         ("angle", r.q[0, 2]), ("crest_x", cx), ("crest_h", ch)):  # fmt: skip
+        for key, val in (("t", s.t), ("bottom", r.bottom()[0]), ("x", q[0, 0]), ("y", q[0, 1]),
+                         ("angle", q[0, 2]), ("crest_x", cx), ("crest_h", ch)):  # fmt: skip
             series[key].append(float(val))
         speed = np.linalg.norm(s.velocities()[body == FLUID], axis=1)
         res["v_max"] = max(res["v_max"], float(speed.max()) if len(speed) else 0.0)

@@ -56,14 +56,14 @@ def test_rigid_body_free_fall_in_vacuum():
     sim = Simulation.from_scene(
         "box_tank", {**COARSE, "depth": 0.0, "box_bottom": 0.3, "dt": 1e-4}, device="cpu"
     )
-    r = sim.rigid
-    y0 = r.q[0, 1]
+    y0 = sim.rigid.coordinates()[0][0, 1]
     sim.run(steps=1500)  # t = 0.15: the bottom at 0.19, far above the floor's reach
     t = sim.t
     exact = y0 - 0.5 * G * t * t
-    assert abs(r.q[0, 1] - exact) <= 1e-6 * (y0 - exact)
-    assert abs(r.u[0, 1] + G * t) <= 1e-6 * G * t
-    assert abs(r.q[0, 0] - sim.initial.rigid[0].centre[0]) < 1e-12 and abs(r.q[0, 2]) < 1e-12
+    q, u = sim.rigid.coordinates()
+    assert abs(q[0, 1] - exact) <= 1e-6 * (y0 - exact)
+    assert abs(u[0, 1] + G * t) <= 1e-6 * G * t
+    assert abs(q[0, 0] - sim.initial.rigid[0].centre[0]) < 1e-12 and abs(q[0, 2]) < 1e-12
     box = sim.body == RIGID
     offsets = sim.positions()[box] - sim.initial.x[box]
     np.testing.assert_allclose(offsets[:, 1], exact - y0, atol=2e-6)
@@ -92,10 +92,10 @@ def test_floating_box_draught_is_archimedes(report):
             draughts.append(level - sim.rigid.bottom()[0])
     err = abs(np.mean(draughts) - expected) / expected
     report["box_tank floating draught rel. error"] = err
-    report["box_tank floating u_y^2 / (g draught)"] = sim.rigid.u[0, 1] ** 2 / (G * expected)
+    report["box_tank floating u_y^2 / (g draught)"] = sim.rigid.coordinates()[1][0, 1] ** 2 / (G * expected)
     assert err < 0.1  # also a band: measured 0.051
-    assert sim.rigid.u[0, 1] ** 2 < 0.1 * G * expected  # nearly at rest, not sinking or flying
-    assert sim.rigid.u[0, 1] ** 2 < 4e-4 * G * expected  # band: measured 1.37e-4
+    assert sim.rigid.coordinates()[1][0, 1] ** 2 < 0.1 * G * expected  # nearly at rest, not sinking or flying
+    assert sim.rigid.coordinates()[1][0, 1] ** 2 < 4e-4 * G * expected  # band: measured 1.37e-4
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +140,7 @@ def test_box_tank_output_and_restart(tmp_path):
     run = read_run(tmp_path / "box.h5")
     assert set(np.unique(run["body"])) == {FLUID, WALL, RIGID}
     assert run["rigid_x"].shape == (3, 1, 2) and run["rigid_angle"].shape == (3, 1)
-    np.testing.assert_allclose(run["rigid_x"][-1, 0], a.rigid.q[0, :2])
+    np.testing.assert_allclose(run["rigid_x"][-1, 0], a.rigid.coordinates()[0][0, :2])
     assert np.all(np.diff(run["rigid_x"][:, 0, 1]) < 0)  # falling
     arrays, scalars = a.snapshot()
     a.step(30)
@@ -148,4 +148,4 @@ def test_box_tank_output_and_restart(tmp_path):
     b.restore(arrays, scalars)
     b.step(30)
     np.testing.assert_array_equal(a.positions(), b.positions())
-    np.testing.assert_array_equal(a.rigid.q, b.rigid.q)
+    np.testing.assert_array_equal(a.rigid.coordinates()[0], b.rigid.coordinates()[0])

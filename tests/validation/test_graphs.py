@@ -1,14 +1,16 @@
-"""Steps replayed from captured graphs compute bit for bit what plain steps compute.
+"""Steps replayed from captured blocks compute bit for bit what plain steps compute.
 
-On the CPU a simulation replays a step from a Warp graph where it can (sphwarp/core/graphs.py):
-fixed dt, no rigid body, h fixed, a valid Verlet list, no pass split over threads.  These runs
-cross cell sorts, list rebuilds and steps taken back because the list went stale mid-step.
+On the CPU a simulation replays blocks of steps from a Warp graph where it can
+(sphwarp/core/graphs.py): fixed dt, no rigid body, h fixed, a valid Verlet list, no pass split
+over threads.  These runs cross cell sorts, list rebuilds decided on the device inside a block,
+steps taken back because a rebuilt list overflowed, and blow-ups that stop a block.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import warp as wp
 
 from sphwarp import Simulation, SimulationError
 
@@ -23,7 +25,9 @@ def _same(a: Simulation, b: Simulation) -> None:
     np.testing.assert_array_equal(a.densities(), b.densities())
     if a.config.solid:
         np.testing.assert_array_equal(a.stresses(), b.stresses())
-    assert a.t == b.t and a.step_count == b.step_count and a.nlist.builds == b.nlist.builds
+    assert a.t == b.t and a.step_count == b.step_count
+    if not a.graphs.takebacks:  # a redone step rebuilds its list at its start: one build more
+        assert a.nlist.builds == b.nlist.builds
 
 
 @pytest.mark.parametrize(
@@ -39,12 +43,13 @@ def test_replayed_steps_are_bit_identical(scene, overrides, steps):
     graphed.run(steps=steps)
     plain.run(steps=steps)
     _same(graphed, plain)
-    assert graphed.graphs.replays > steps // 2  # most steps were replayed, not stepped plainly
+    assert graphed.graphs.steps > steps // 2  # most steps were replayed, not stepped plainly
+    assert graphed.graphs.replays < graphed.graphs.steps  # several steps per block
     assert plain.graphs is None
 
 
-def test_a_stale_list_takes_the_step_back():
-    """A fast flow makes the list go stale inside replayed steps: each is taken back and redone."""
+def test_lists_rebuilt_inside_blocks():
+    """A fast flow makes the list go stale inside replayed blocks: the device rebuilds it there."""
     graphed, plain = _pair("lattice", {"nx": 12, "ny": 12, "eps": 0.2, "rho_init": 1.02})
     rng = np.random.default_rng(4)
     v = 0.3 * rng.standard_normal((graphed.n, 2))
@@ -52,7 +57,28 @@ def test_a_stale_list_takes_the_step_back():
         s.set_state(v=v)
         s.run(steps=120)
     _same(graphed, plain)
-    assert graphed.graphs.takebacks > 0
+    assert graphed.nlist.builds > 120 // graphed.sort_every + 2  # rebuilds beyond the sorts'
+    assert graphed.graphs.steps > 60
+
+
+def test_an_overflowing_list_takes_the_step_back():
+    """A list rebuilt inside a block that exceeds its capacity stops the block; the step is taken
+    back and redone plainly, growing the list as the plain run does."""
+    graphed, plain = _pair("lattice", {"nx": 12, "ny": 12, "eps": 0.2, "rho_init": 1.02})
+    rng = np.random.default_rng(5)
+    v = 0.3 * rng.standard_normal((graphed.n, 2))
+    for s in (graphed, plain):
+        s.set_state(v=v)
+        s.step(1)
+        nl = s.nlist  # rebuilt with no room to spare: the next rebuild (in a block) overflows
+        nl.capacity = int(nl.counts.numpy().max())
+        nl.nbrs = wp.zeros(s.n * nl.capacity, dtype=int, device="cpu")
+        nl.build(s.state.x, nl.radius)
+        s.run(steps=23)  # (before the cell sort of step 25, which rebuilds the list plainly)
+    assert graphed.graphs.takebacks > 0 and plain.graphs is None
+    assert graphed.nlist.capacity == plain.nlist.capacity
+    for f in (Simulation.positions, Simulation.velocities, Simulation.densities):
+        np.testing.assert_array_equal(f(graphed), f(plain))
 
 
 def test_blow_up_in_a_replayed_step_is_reported_like_a_plain_one():
