@@ -1,13 +1,13 @@
 """`sphwarp bench scenes`: the wall time per step of each built-in scene at its own N and defaults.
 
-Each scene is built with no overrides, run a few steps untimed (its kernels compiled or loaded
-from the cache, its neighbour list built), then timed in batches, each synchronised at its end:
-one step, then half of what the rest of the scene's time budget holds at the mean so far (at most
-twice the steps done; none past the scene's ``t_end``), until the budget is spent. The time per
-step is the mean over all the timed steps (cell sorts and list rebuilds included as they come),
-so a budget of a few seconds bounds the whole command by the scenes' build, compile and budget
-times. A blow-up ends the scene's timing (the steps before it still count) and is named in its
-row.
+Each scene is built with no overrides, run some steps untimed (its kernels compiled or loaded
+from the cache, its neighbour list built, its blocks of steps captured), then timed in batches,
+each synchronised at its end: one step, then half of what the rest of the scene's time budget
+holds at the mean so far (at most twice the steps done; none past the scene's ``t_end``), until
+the budget is spent. The time per step is the mean over all the timed steps (cell sorts and list
+rebuilds included as they come), so a budget of a few seconds bounds the whole command by the
+scenes' build, compile and budget times. A blow-up ends the scene's timing (the steps before it
+still count) and is named in its row.
 """
 
 from __future__ import annotations
@@ -51,7 +51,10 @@ def bench_scene(scene: str, device: str | None = None, seconds: float = 3.0) -> 
     ``seconds`` of timed stepping (at least one step)."""
     t0 = time.perf_counter()
     sim = runner.simulation(scene, None, device)
-    _, _, out = _timed_run(sim, WARMUP_STEPS)
+    # untimed: compile (or load) the kernels, build the list and, where steps run in captured
+    # blocks, capture every block the run will replay (two cell-sort periods)
+    warmup = WARMUP_STEPS + (2 * sim.sort_every if sim.graphs is not None else 0)
+    _, _, out = _timed_run(sim, warmup)
     warmup_s = time.perf_counter() - t0
     steps, wall, batch = 0, 0.0, 1
     while batch > 0 and not out.blowup:

@@ -237,7 +237,14 @@ class Viewer(Waitable):
 
     def _advance(self) -> None:
         sim = self.sim
-        sim.step(1)
+        # a block of steps (one graph replay where the scene allows), cut at the next frame written
+        # and at a pause asked for; one step where a pause at a time is asked for
+        n = 1 if self.pause_at_t is not None else sim.block_steps
+        if self.writer is not None and self.every:
+            n = min(n, self.every - sim.step_count % self.every)
+        if self.pause_at_step is not None:
+            n = min(n, max(1, self.pause_at_step - sim.step_count))
+        sim.step(n)
         if self.writer is not None and self.every and sim.step_count % self.every == 0:
             self.writer.write()
         if not np.isfinite(sim.t):
