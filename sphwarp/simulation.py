@@ -122,6 +122,7 @@ class Simulation:
         self.integrator = integrators.make_integrator(config.integrator, config.pc_evals)
         self.health = HealthCheck(p.x, p.v, config.h, config.c0, config.rho0, self.device)
         self.check_every = 1  # blow-up detection every step (0: off)
+        self._sorted_at = -1  # the step count at the last cell sort (reset, restore: none)
         self.clock = Clock(self.device)
         # steps in one captured block at most (one host read per block); on the CPU fewer where
         # the particles are many, so that a block (and the wait for a Ctrl-C) stays short
@@ -198,6 +199,7 @@ class Simulation:
         self.nlist.invalidate()
         self.t = 0.0
         self.step_count = 0
+        self._sorted_at = -1
         self.derivatives_valid = False
         self.rhs.dp = float(self.config.dp)
         self.rhs.h = float(self.config.h)
@@ -328,9 +330,16 @@ class Simulation:
 
         Physics is unchanged up to summation order; :meth:`positions` etc. undo the order.
         """
+        self._sort(in_block=False)
+
+    def _sort(self, in_block: bool) -> None:
         self.state.sort_by_cell(self.nlist.grid, 2.0 * self.h, self.derivatives_valid)
         self._update_body_maps()
-        self.nlist.invalidate()  # its indices refer to the old order
+        self._sorted_at = self.step_count
+        if in_block:  # the list's indices refer to the old order: rebuilt at the next evaluation
+            self.nlist.mark_stale()
+        else:
+            self.nlist.invalidate()
 
     def step(self, n: int = 1, dt: float | None = None) -> None:
         """Advance ``n`` steps (of ``dt``, default :meth:`stable_dt`)."""
@@ -342,12 +351,14 @@ class Simulation:
         done = 0
         tol = 1e-9 * max(abs(t_end), 1.0) if t_end < math.inf else -math.inf
         while done < n and t_end - self.t > tol:
-            if self.sort_every and self.step_count % self.sort_every == 0:
-                self.sort_by_cell()
-            ran = self._replay_block(n - done, dt, t_end)
+            sort = self.sort_every and self.step_count % self.sort_every == 0
+            sort = sort and self._sorted_at != self.step_count  # (not again after a step taken back)
+            ran = self._replay_block(n - done, dt, t_end, sort)  # (which sorts first, where it runs)
             if ran < 0:  # a CFL block found t_end reached
                 break
             if ran == 0:
+                if sort and self._sorted_at != self.step_count:
+                    self.sort_by_cell()
                 h = dt if dt is not None else self.stable_dt()
                 self._plain_step(min(h, t_end - self.t))
                 ran = 1
@@ -375,8 +386,8 @@ class Simulation:
         """How many of the next ``n`` steps one captured block (:mod:`sphwarp.core.graphs`) can run:
         0 where this scene or state needs the host inside a step.  A block needs the scene's own
         dt rule (a fixed dt, or the CFL rule computed on the device), h not following the spacing,
-        a valid Verlet list and blow-up checks every step (or none); it ends before the next cell
-        sort."""
+        a valid Verlet list and blow-up checks every step (or none); it starts with the cell sort
+        where one is due and ends before the next."""
         c, nl = self.config, self.nlist
         if (
             self.graphs is None
@@ -398,9 +409,10 @@ class Simulation:
             k //= 2
         return k
 
-    def _replay_block(self, n: int, dt: float | None, t_end: float = math.inf) -> int:
-        """Up to ``n`` steps replayed from one captured block; the number of steps it advanced
-        (0: none, step plainly; -1: none, a CFL block found ``t_end`` reached)."""
+    def _replay_block(self, n: int, dt: float | None, t_end: float, sort: bool) -> int:
+        """Up to ``n`` steps replayed from one captured block (the cell sort first, with ``sort``);
+        the number of steps it advanced (0: none, step plainly; -1: none, a CFL block found
+        ``t_end`` reached)."""
         k = self._block_length(n, dt)
         if k == 0:
             return 0
@@ -413,7 +425,7 @@ class Simulation:
         carries = self.integrator.evals == 1  # (the integrators that reuse derivatives across steps)
         holders = [self.state] + ([self.rigid] if self.rigid is not None else [])
         key = (arrangement(*holders, nl, rhs.rows), k, valid[0], c.dt, self.h, self.dp, self.eps)
-        key += (nl.capacity, self.check_every, tol)
+        key += (nl.capacity, self.check_every, tol, sort)
 
         def one_step() -> None:
             valid.append(self.integrator.step(self.system, h, valid[-1]))
@@ -436,9 +448,17 @@ class Simulation:
 
             return recorded
 
+        def sort_and_step() -> None:
+            self._sort(in_block=True)
+            one_step()
+
+        steps = [record(sort_and_step if sort else one_step)] + [record(one_step)] * (k - 1)
         prelude = None if fixed else (lambda: self._cfl_step(tol, status))
         self.clock.set(self.t, float(c.dt) if fixed else 0.0, t_end)
-        result = graphs.run(key, holders, [record(one_step)] * k, prelude)
+        start, sorted_at = self.step_count, self._sorted_at
+        result = graphs.run(key, holders, steps, prelude)
+        # (recording ran nothing: whether the sort ran is whether the block's first step did)
+        self._sorted_at = start if sort and result is not None and result[STEPS] else sorted_at
         if result is None:
             return 0
         ran, fault = int(result[STEPS]), int(result[FAULT])
@@ -506,6 +526,7 @@ class Simulation:
     def restore(self, arrays: dict, scalars: dict) -> None:
         """Load a :meth:`snapshot` (of a simulation of the same config)."""
         checkpoint.restore(self, arrays, scalars)
+        self._sorted_at = -1
         if self.initial.boundary:
             update_body_maps(self.state.perm, self._codes, self.state.kind, self.rigid)
 

@@ -89,6 +89,11 @@ def _increment(counter: wp.array(dtype=int), slot: int):
     counter[slot] = counter[slot] + 1
 
 
+@wp.kernel
+def _raise_flag(flag: wp.array(dtype=int)):
+    flag[0] = 1
+
+
 @wp.func
 def flag_if_moved(x: wp.vec3, x_ref: wp.vec3, limit2: float, flag: wp.array(dtype=int)):
     """Set flag[0] when a particle has moved further than sqrt(limit2) since the list was built."""
@@ -294,6 +299,11 @@ class NeighborList:
         )
         wp.copy(self.x_ref, x)
         self.moved_flag.zero_()
+
+    def mark_stale(self) -> None:
+        """Inside a captured graph: the list no longer fits the particles (they were reordered),
+        so the next :meth:`rebuild_if_moved` rebuilds it (a kernel: it is part of the graph)."""
+        wp.launch(_raise_flag, 1, inputs=[self.moved_flag], device=self.device)
 
     def rebuild_if_moved(self, x: wp.array, support: float, counter: wp.array, slot: int) -> None:
         """Inside a captured graph: rebuild the list at its capacity if the last check set the

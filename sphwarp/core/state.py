@@ -12,6 +12,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import warp as wp
 
+from sphwarp.core.gather import gather_kernel
 from sphwarp.core.particles import Particles
 
 wp.set_module_options({"enable_backward": False})
@@ -28,12 +29,12 @@ class Motion(NamedTuple):
     """One set of moving things for the integrators: positions x, velocities v, their step-start
     copies x0, v0, the positions' compensation xc, xc0, accelerations at the step's start F0 and
     at the predicted state F, and the XSPH drift corrections W0, W (None where unused).  The
-    particles are one set (device arrays); a scene's rigid bodies another (host float64 arrays of
-    generalised coordinates)."""
+    particles are one set; a scene's rigid bodies another (float64 generalised coordinates), all
+    device arrays."""
 
     x: Any
     x0: Any
-    xc: Any  # the compensation of x and x0 (integrators.move), None for host float64 arrays
+    xc: Any  # the compensation of x and x0 (integrators.move), None for the rigid bodies' float64
     xc0: Any
     v: Any
     v0: Any
@@ -41,12 +42,6 @@ class Motion(NamedTuple):
     F: Any
     W0: Any
     W: Any
-
-
-@wp.kernel
-def _gather(grid: wp.uint64, src: wp.array(dtype=Any), dst: wp.array(dtype=Any)):
-    i = wp.tid()
-    dst[i] = src[wp.hash_grid_point_id(grid, i)]
 
 
 class DeviceState:
@@ -203,7 +198,7 @@ class DeviceState:
             pairs += [(self.F0, self.F), (self.D0, self.D)] + ([(self.W0, self.W)] if self.xsph else [])
             pairs += [(self.dS0, self.dS)] if self.solid else []
         for src, dst in pairs:
-            wp.launch(_gather, self.n, inputs=[gid, src, dst], device=self.device)
+            wp.launch(gather_kernel(src.dtype), self.n, inputs=[gid, src, dst], device=self.device)
         self.swap_start()  # the sorted copies (in x0, v0, ...) become the state
         self.m, self.m_tmp = self.m_tmp, self.m
         self.perm, self.perm_tmp = self.perm_tmp, self.perm

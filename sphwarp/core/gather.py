@@ -1,0 +1,25 @@
+"""Gathering an array into hash-grid cell order (the cell sort), one concrete kernel per type.
+
+Not one generic kernel: Warp 1.19's CPU graph capture replays a generic kernel's overloads with
+one of them, and the cell sort runs inside captured blocks (sphwarp/core/graphs.py).  The
+annotations must name ``dtype`` when the kernel is defined: this module therefore has no
+``from __future__ import annotations``.
+"""
+
+from functools import cache
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+
+@cache
+def gather_kernel(dtype):
+    """dst[i] = src[the i-th point of the grid in cell order], for arrays of ``dtype``."""
+
+    @wp.kernel(module="unique", enable_backward=False)
+    def gather(grid: wp.uint64, src: wp.array(dtype=dtype), dst: wp.array(dtype=dtype)):
+        i = wp.tid()
+        dst[i] = src[wp.hash_grid_point_id(grid, i)]
+
+    return gather
