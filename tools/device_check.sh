@@ -10,6 +10,7 @@
 #   parity   GPU vs CPU state after 200 steps (CPU references: REFS, default .gpu/refs, made by
 #            `tools/device_parity.py run --device cpu`), restart bit-for-bit on the GPU
 #   speed    `sphwarp bench speed`: 2D disk and rings lattices at 4M, the 3D sphere at 1M-8M
+#   vec2     tools/vec2_probe.py at 1M and 4M: a 2D pair pass on vec2 against vec3
 #   before   the same bench on the tree in BEFORE (default .gpu/before), for the before/after rows
 #   scenes   `sphwarp bench scenes` (the blocks part's plain column is the before of its steps)
 # Writes to $OUT (default out/device) one text file per part.
@@ -26,7 +27,8 @@ old() {  # old ARGS...: python3 ARGS with the tree in $before instead of this on
 for p in "$@"; do
     case $p in
         blocks)
-            python3 tools/gpu_blocks.py --device cuda:0 --steps 800 --t-end-scene rings_pysph:2e-4 2>&1 \
+            python3 tools/gpu_blocks.py --device cuda:0 --steps 800 --t-end-scene rings_pysph:2e-4 \
+                --viewer-scene disk --viewer-scene box_tank 2>&1 \
                 | grep -v "^Warp CUDA warning" | tee "$out/blocks.txt" ;;
         parity)
             for s in disk sphere rings box_tank; do
@@ -41,6 +43,8 @@ for p in "$@"; do
             # shellcheck disable=SC2086
             { python3 $B --cases disk,rings --n 4000000 | tail -1
               python3 $B --cases sphere --n 1000000 4000000 8000000 | tail -1; } 2>/dev/null | tee "$out/speed.txt" ;;
+        vec2)
+            python3 tools/vec2_probe.py --device cuda:0 --n 1000000 4000000 2>&1 | grep -v "^Warp" | tee "$out/vec2.txt" ;;
         before)
             B="-m sphwarp bench speed --no-startup --baseline-n 0 --device cuda:0 --json"
             # shellcheck disable=SC2086
