@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import json
+import os
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -86,7 +87,9 @@ def _read_scene(scene: str) -> tuple[str, dict]:
             text = path.read_text()
         except (OSError, UnicodeDecodeError) as e:
             raise ConfigError(f"cannot read scene file {scene!r}: {e}") from None
-        return path.stem, _parse_toml(text, scene)
+        # the name is a label (in the run file's attributes, which are UTF-8): a file name that
+        # is not valid UTF-8 keeps its readable part
+        return os.fsencode(path.stem).decode("utf-8", "replace"), _parse_toml(text, scene)
     hint = difflib.get_close_matches(scene, list(names), n=1)
     more = f"; did you mean {hint[0]!r}?" if hint else ""
     raise ConfigError(f"unknown scene {scene!r}: use a built-in ({', '.join(names)}) or a .toml path{more}")
@@ -97,6 +100,8 @@ def _parse_toml(text: str, where: str) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"malformed scene file {where!r}: {e}") from None
+    except RecursionError:  # tomllib recurses into nested arrays / inline tables
+        raise ConfigError(f"malformed scene file {where!r}: nested too deeply") from None
 
 
 def parse_override(item: str) -> tuple[str, Any]:
@@ -111,6 +116,8 @@ def parse_override(item: str) -> tuple[str, Any]:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+    except RecursionError:
+        raise ConfigError(f"--set {key}: the value is nested too deeply") from None
     return key, value
 
 
@@ -123,7 +130,7 @@ def _reject_unknown(key: str, allowed: dict) -> None:
 def resolve(scene: str, base: dict, overrides: dict, units: str | None = None) -> Config:
     """Validate ``base`` (a scene table) with ``overrides`` applied on top."""
     builder = overrides.get("builder", base.get("builder"))
-    if builder not in BUILDERS:
+    if not isinstance(builder, str) or builder not in BUILDERS:  # a list or table is unhashable
         raise ConfigError(f"builder = {builder!r}: expected one of {', '.join(BUILDERS)}")
     spec = BUILDERS[builder]
     dim = spec.dim
@@ -154,15 +161,18 @@ def resolve(scene: str, base: dict, overrides: dict, units: str | None = None) -
         spec.check(params)
     if params["dt"] is None and params["cfl"] is None:
         raise ConfigError("no time step: set dt (fixed) or cfl")
-    return Config(
-        scene=scene, builder=builder, dim=dim, params=params, units=units or base.get("units", Config.units)
-    )
+    units = units or base.get("units", Config.units)
+    if not isinstance(units, str) or not units.isprintable() or len(units) > 200:
+        raise ConfigError(f"units = {units!r}: expected one line of text (at most 200 characters)")
+    return Config(scene=scene, builder=builder, dim=dim, params=params, units=units)
 
 
 def config_from_dict(d: dict, units: str | None = None) -> Config:
     """Rebuild a validated config from :meth:`Config.to_json` output (e.g. a checkpoint's)."""
     d = dict(d)
     scene = d.pop("scene")
+    if not isinstance(scene, str) or not scene.isprintable():
+        raise ConfigError(f"scene = {scene!r}: expected a scene name")
     d.pop("dim", None)
     return resolve(scene, d, {}, units=units)
 

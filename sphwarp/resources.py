@@ -38,21 +38,28 @@ class MemoryLimitError(ConfigError):
     """A scene that needs more memory than this process can take (one line: N, need, available)."""
 
 
-def _cells(length: float, dp: float) -> int:
-    return max(int(round(length / dp)), 0)
+def _cells(length: float, dp: float) -> int | float:
+    """round(length / dp) as an int, or inf where that is too large to be one (e.g. 1e308 / 1e-3)."""
+    cells = length / dp
+    return max(int(round(cells)), 0) if math.isfinite(cells) else math.inf
+
+
+def _count(x: float) -> int | float:
+    """A particle count: an int where finite, else inf (refused by :func:`check_memory`)."""
+    return int(x) if math.isfinite(x) else math.inf
 
 
 def particle_count(c: Config) -> tuple[int, int]:
     """(N, lattice points the builder lays out on the host) for a validated config, in closed form."""
     b, dp, d = c.builder, c.dp, c.dim
     if b in ("disk", "sphere", "elliptical_drop"):
-        cells = _cells(2.0 * c.radius, dp)
+        cells = float(_cells(2.0 * c.radius, dp))
         ball = math.pi / 4 if d == 2 else math.pi / 6
-        return int(ball * cells**d) + 1, cells**d
+        return _count(ball * cells**d) + 1, _count(cells**d)
     if b == "rings":
-        cells = _cells(2.0 * c.r_outer, dp)
-        one = math.pi * (c.r_outer**2 - c.r_inner**2) / dp**2
-        return 2 * int(one) + 2, 2 * cells**2
+        cells = float(_cells(2.0 * c.r_outer, dp))
+        one = math.pi * ((c.r_outer / dp) ** 2 - (c.r_inner / dp) ** 2)
+        return 2 * _count(one) + 2, 2 * _count(cells**2)
     if b in ("lattice", "lattice_1d"):
         n = c.nx * (c.ny if d == 2 else 1)
         return n, n
@@ -80,10 +87,24 @@ def device_bytes_per_particle(c: Config) -> float:
 
 
 def estimate(c: Config) -> dict:
-    """N, lattice points, and host and device bytes the scene needs."""
-    n, points = particle_count(c)
-    host = (48 * c.dim + 64) * n + (16 * c.dim + 16) * points + FIXED_BYTES
-    return {"n": n, "lattice_points": points, "host": host, "device": device_bytes_per_particle(c) * n}
+    """N, lattice points, and host and device bytes the scene needs (inf where sizes as large as
+    1e308 / 1e-300 overflow: such a scene fits nowhere)."""
+    try:
+        n, points = particle_count(c)
+    except OverflowError:
+        n = points = math.inf
+    n, points = _size(n), _size(points)
+    host = _size((48 * c.dim + 64) * n + (16 * c.dim + 16) * points + FIXED_BYTES)
+    return {"n": n, "lattice_points": points, "host": host, "device": _size(device_bytes_per_particle(c) * n)}
+
+
+def _size(x: int | float) -> int | float:
+    """x where it is an int a float holds, else inf (a count that overflowed, or inf x 0 = nan)."""
+    try:
+        f = float(x)
+    except OverflowError:
+        return math.inf
+    return x if math.isfinite(f) else math.inf
 
 
 def _proc_kb(path: str, key: str) -> int | None:
@@ -137,9 +158,14 @@ def _gb(b: float) -> str:
     return f"{b / 1e9:.3g} GB"
 
 
+def _n(n: float) -> str:
+    return f"{n:.3g}" if math.isfinite(n) else "over 1e308"
+
+
 def _from(e: dict) -> str:
     points = e["lattice_points"]
-    return f" (cut from {points:.3g} lattice points)" if points > 1.01 * e["n"] else ""
+    more = math.isfinite(points) and points > 1.01 * e["n"]
+    return f" (cut from {_n(points)} lattice points)" if more else ""
 
 
 def check_memory(c: Config, device: str | None = None, device_free: int | None = None) -> dict:
@@ -151,12 +177,12 @@ def check_memory(c: Config, device: str | None = None, device_free: int | None =
     free, what = available_memory()
     if on_host > free:
         raise MemoryLimitError(
-            f"scene {c.scene!r} would have N = {e['n']:.3g} particles{_from(e)} and need about "
+            f"scene {c.scene!r} would have N = {_n(e['n'])} particles{_from(e)} and need about "
             f"{_gb(on_host)} of memory; {_gb(max(free, 0))} {what}: use a larger dp or fewer particles"
         )
     if device_free is not None and device != "cpu" and e["device"] > device_free:
         raise MemoryLimitError(
-            f"scene {c.scene!r} would have N = {e['n']:.3g} particles and need about "
+            f"scene {c.scene!r} would have N = {_n(e['n'])} particles and need about "
             f"{_gb(e['device'])} on {device}; {_gb(device_free)} free there: "
             "use a larger dp or fewer particles"
         )

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+from pathlib import Path
 
 
 class UsageError(Exception):
@@ -34,3 +36,60 @@ def number(kind: type = float, lo: float | None = None, hi: float | None = None,
 positive_int = number(int, 0, strict=True)
 positive_float = number(float, 0.0, strict=True)
 port = number(int, 0, 65535)
+
+
+def _probe(folder: Path, what: str) -> None:
+    """Create and remove an exclusive temporary file in ``folder``: the folder really takes files
+    (as root, permission bits say little: /proc, a read-only mount)."""
+    from sphwarp.io import OutputError, _discard, exclusive_temp
+
+    try:
+        tmp, fd = exclusive_temp(folder / "probe")
+    except OutputError as e:
+        raise UsageError(f"{what}: {e}") from None
+    os.close(fd)
+    _discard(tmp)
+
+
+def utf8_name(path: str, what: str) -> None:
+    """Refuse a file name that is not valid UTF-8 (bytes given through os.fsdecode): the file
+    names it writes (XDMF, CSV headers, JSON) must be text."""
+    try:
+        path.encode("utf-8")
+    except UnicodeEncodeError:
+        raise UsageError(f"{what} {path!r}: the name is not valid UTF-8") from None
+
+
+def writable_file(path: str, what: str, suffixes: tuple[str, ...] = ()) -> Path:
+    """An output file name checked before any work: not empty, of a given suffix, not a folder,
+    in an existing folder that takes files.  An existing file is replaced (these are reports)."""
+    if not path.strip():
+        raise UsageError(f"{what} is empty: expected a file name")
+    utf8_name(path, what)
+    out = Path(path)
+    if suffixes and out.suffix.lower() not in suffixes:
+        raise UsageError(f"{what} {path!r}: expected a {' or '.join(suffixes)} file name")
+    if out.is_dir():
+        raise UsageError(f"{what} {path!r} is a folder: expected a file name")
+    if not out.parent.is_dir():
+        raise UsageError(f"{what} {path!r}: folder {str(out.parent)!r} does not exist")
+    _probe(out.parent, what)
+    return out
+
+
+def writable_folder(path: str, what: str) -> Path:
+    """An output folder (created later, with its parents) checked before any work: not a file,
+    and its nearest existing ancestor a folder that takes files."""
+    if not path.strip():
+        raise UsageError(f"{what} is empty: expected a folder name")
+    utf8_name(path, what)
+    out = Path(path)
+    top = out
+    while not top.exists() and top != top.parent:
+        if top.is_symlink():  # a dangling link: mkdir would fail on it
+            raise UsageError(f"{what} {path!r}: {str(top)!r} is a broken symbolic link")
+        top = top.parent
+    if not top.is_dir():
+        raise UsageError(f"{what} {path!r}: {str(top)!r} is not a folder")
+    _probe(top, what)
+    return out

@@ -16,7 +16,16 @@ from pathlib import Path
 from sphwarp.analysis.fields import SOLID_FIELDS
 from sphwarp.config import ConfigError, builtin_scenes, load_scene, parse_override
 from sphwarp.ui import dispersion_cli
-from sphwarp.ui.argtypes import UsageError, number, port, positive_float, positive_int
+from sphwarp.ui.argtypes import (
+    UsageError,
+    number,
+    port,
+    positive_float,
+    positive_int,
+    utf8_name,
+    writable_file,
+    writable_folder,
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -251,6 +260,7 @@ def _output_path(path: str, force: bool, what: str) -> Path:
     exists, and (without --force) neither it nor, for --out, its .xdmf companion there already."""
     if not path.strip():
         raise UsageError(f"{what} is empty: expected a .h5 or .hdf5 file name")
+    utf8_name(path, what)  # the .xdmf names the file in text
     out = Path(path)
     if out.suffix not in (".h5", ".hdf5"):
         raise UsageError(f"{what} {path!r}: expected a .h5 or .hdf5 file name")
@@ -633,8 +643,12 @@ def cmd_render(args) -> int:
     out = Path(args.out)
     if out.suffix.lower() not in (".mp4", ".gif") and out.suffix:
         raise UsageError(f"--out {args.out!r}: expected movie.mp4, movie.gif or a folder name")
-    if not out.parent.exists():
-        raise UsageError(f"output folder {str(out.parent)!r} does not exist")
+    if out.suffix:
+        writable_file(args.out, "--out")
+    else:
+        writable_folder(args.out, "--out")
+    if _same_file(src, out):
+        raise UsageError(f"--out {args.out!r} is the run file being rendered")
     if args.range and not args.range[1] > args.range[0]:
         raise UsageError("--range MIN MAX needs MAX > MIN")
     bar = Progress(f"render {src.name} -> {out.name}")
@@ -642,8 +656,9 @@ def cmd_render(args) -> int:
         path = render_file(
             src, out, field=args.field, fps=args.fps, size=args.size, vrange=args.range, progress=bar
         )
-    except (RuntimeError, ValueError, OSError, KeyError) as e:
-        raise UsageError(str(e)) from None
+    except (RuntimeError, ValueError, OSError, KeyError, TypeError, IndexError, AttributeError) as e:
+        what = " ".join(str(e).split()) or type(e).__name__
+        raise UsageError(f"cannot render {args.file!r}: {what}") from None
     finally:
         bar.close()
     print(f"wrote {path}")
@@ -677,6 +692,7 @@ def cmd_bench(args) -> int:
     if args.what == "accuracy":
         from sphwarp.experiments.accuracy import run_all
 
+        writable_folder(args.out, "--out")
         _check_device(args.device)
         res = run_all(
             args.out,
@@ -697,6 +713,8 @@ def _bench_scenes_cmd(args) -> int:
     from sphwarp.experiments import bench, bench_scenes, output
     from sphwarp.simulation import default_device
 
+    if args.csv is not None:
+        writable_file(args.csv, "--csv")
     _check_device(args.device)
     device = args.device or default_device()
     info = bench.run_info(device)
@@ -731,6 +749,10 @@ def _bench_speed(args) -> int:
 
     if args.baseline_n < 0:
         raise UsageError(f"--baseline-n must be >= 0, got {args.baseline_n}")
+    if args.csv is not None:
+        writable_file(args.csv, "--csv")
+    if args.plot is not None:
+        writable_file(args.plot, "--plot", (".png", ".pdf", ".svg"))
     if args.plot:
         try:
             output.pyplot("--plot")
@@ -808,6 +830,7 @@ def _bench_speed(args) -> int:
 def cmd_stress(args) -> int:
     from sphwarp.experiments.stress import SWEEPS, StressError, run
 
+    writable_folder(args.out, "--out")
     try:
         run(
             args.out,

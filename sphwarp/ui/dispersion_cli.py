@@ -13,14 +13,19 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 
 from sphwarp.analysis import dispersion as disp
-from sphwarp.ui.argtypes import UsageError, number
+from sphwarp.ui.argtypes import UsageError, number, writable_file
 
-_positive = number(float, 0.0, strict=True)
-_angle = number(float)  # degrees
-_count = number(int, 2)
+# Bounds well beyond any lattice of interest, so that a value like 1e308 or 1e-300 is refused
+# in one line instead of overflowing inside the relation (or allocating 1e9 k values).
+_rho = number(float, 0.0, 10.0, strict=True)
+_h = number(float, 0.05, 20.0)
+_exponent = number(float, 0.0, 64.0, strict=True)
+_gamma = number(float, 0.0, 100.0, strict=True)
+_eps = number(float, 0.0, 1000.0)
+_angle = number(float, -360.0, 360.0)  # degrees
+_count = number(int, 2, 100_000)
 
 
 def _describe(p, branch: str) -> dict:
@@ -35,12 +40,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     sub = d.add_subparsers(dest="dispersion_command", required=True, parser_class=type(d))
 
     def common(sp, eps: bool):
-        sp.add_argument("--rho", type=_positive, default=0.95, help="rho / rho0 (default 0.95)")
-        sp.add_argument("--h", type=_positive, default=1.3, help="h / dp (default 1.3)")
-        sp.add_argument("--n", type=_positive, default=4.0, help="exponent n of f^n (default 4)")
+        sp.add_argument("--rho", type=_rho, default=0.95, help="rho / rho0 (default 0.95)")
+        sp.add_argument("--h", type=_h, default=1.3, help="h / dp (default 1.3)")
+        sp.add_argument("--n", type=_exponent, default=4.0, help="exponent n of f^n (default 4)")
         if eps:
-            sp.add_argument("--eps", type=number(float, 0.0), default=0.2, help="artificial pressure eps")
-        sp.add_argument("--gamma", type=_positive, default=7.0, help="Tait exponent (default 7)")
+            sp.add_argument("--eps", type=_eps, default=0.2, help="artificial pressure eps")
+        sp.add_argument("--gamma", type=_gamma, default=7.0, help="Tait exponent (default 7)")
         sp.add_argument("--eos", choices=disp.EOS_KINDS, default="tait")
         sp.add_argument("--angle", type=_angle, default=0.0, help="direction, degrees from x (default 0)")
         sp.add_argument("--dim", type=int, choices=(1, 2), default=2, help="2: square lattice, 1: chain")
@@ -69,8 +74,8 @@ def _lattice(args, eps: float):
             kmax = float(kmax)
         except ValueError:
             kmax = math.nan
-        if not (math.isfinite(kmax) and kmax > 0):
-            raise UsageError(f"--kmax {args.kmax!r}: expected pi, zone or a number > 0")
+        if not (math.isfinite(kmax) and 0 < kmax <= 1000):
+            raise UsageError(f"--kmax {args.kmax!r}: expected pi, zone or a number in (0, 1000]")
     if args.branch == "transverse" and args.dim == 1:
         raise UsageError("--branch transverse: a 1D chain (--dim 1) has no transverse branch")
     if args.dim == 1 and args.angle != 0.0:
@@ -94,20 +99,20 @@ def _lattice(args, eps: float):
 
 
 def _check_output(path: str | None, suffix: str, flag: str) -> None:
-    if path is None:
-        return
-    out = Path(path)
-    if out.suffix.lower() != suffix:
-        raise UsageError(f"{flag} {path!r}: expected a {suffix} file name")
-    if not out.parent.exists():
-        raise UsageError(f"{flag} {path!r}: folder {str(out.parent)!r} does not exist")
+    if path is not None:
+        writable_file(path, flag, (suffix,))
 
 
 def run(args) -> int:
     """Run `sphwarp dispersion curve|critical`; returns the exit code."""
-    if args.dispersion_command == "curve":
-        return _curve(args)
-    return _critical(args)
+    try:
+        if args.dispersion_command == "curve":
+            return _curve(args)
+        return _critical(args)
+    except ArithmeticError as e:  # overflow or 0/0 for values at the edge of the bounds
+        raise UsageError(f"the dispersion relation cannot be evaluated for these values ({e})") from None
+    except OSError as e:  # --csv / --png, checked writable before, failing now (disk full)
+        raise UsageError(f"cannot write {e.filename or 'the output'}: {e.strerror or e}") from None
 
 
 def _curve(args) -> int:
