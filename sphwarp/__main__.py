@@ -1,5 +1,41 @@
+"""`python -m sphwarp` and the `sphwarp` command (:func:`entry`).
+
+A signal must stop the command at any moment, also while Python is still importing Warp and
+NumPy (a third of a second), before the command's own handling
+(:class:`sphwarp.ui.progress.StopSignals`) is in place.  So the first thing done is to make
+SIGINT and SIGTERM exit at once with 130: nothing is written before the command starts, so there
+is nothing to clean up.  Once the imports are done, both raise KeyboardInterrupt (exit 130 with
+the command's cleanup) until the command installs its own handling.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
 import sys
 
-from sphwarp.ui.cli import main
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-sys.exit(main())
+
+def _exit_now(signum, frame) -> None:
+    os._exit(130)
+
+
+def _handle(handler) -> None:
+    for s in _SIGNALS:
+        if signal.getsignal(s) is not signal.SIG_IGN:  # an ignored signal stays ignored (nohup)
+            signal.signal(s, handler)
+
+
+def entry() -> int:
+    """Run the command line (:func:`sphwarp.ui.cli.main`) with the signal handling above."""
+    _handle(_exit_now)
+    from sphwarp.simulation import Simulation  # noqa: F401  (the heavy imports, still covered)
+    from sphwarp.ui.cli import main
+
+    _handle(signal.default_int_handler)
+    return main()
+
+
+if __name__ == "__main__":
+    sys.exit(entry())
