@@ -102,10 +102,25 @@ def _warp_layout(arr) -> tuple[tuple[int, ...], np.dtype]:
     return tuple(arr.shape) + inner, np.dtype(wp.dtype_to_numpy(scalar))
 
 
+def _check_spacing(c, scalars: dict) -> None:
+    """dp and h as the config has them (h_mode fixed), or within a factor 100 of them (follow: they
+    track the spacing as the body expands or contracts), and the list's radius not above 4 h: a
+    neighbour grid sized by a crafted 1e-300 or 1e300 never gets built."""
+    for name, ref in (("dp", float(c.dp)), ("h", float(c.h))):
+        v = scalars[name]
+        ok = v == ref if c.h_mode == "fixed" else ref / 100 <= v <= ref * 100
+        if not ok:
+            raise CheckpointError(f"state scalar {name} = {v:g} does not fit the config's {name} = {ref:g}")
+    # the list is built at 2.3 h; a larger radius would keep a stale list forever (missed pairs)
+    if scalars["nl_valid"] and scalars["nl_radius"] > 4.0 * scalars["h"]:
+        raise CheckpointError(f"state scalar nl_radius = {scalars['nl_radius']:g} is above 4 h")
+
+
 def layout(sim, scalars: dict) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
     """name -> (shape, dtype) of every array a checkpoint of ``sim`` with these (checked) scalars
     holds: the shapes this scene's N, dimension and features imply."""
     s, n = sim.state, sim.n
+    _check_spacing(sim.config, scalars)
     names = ["x", "xc", "v", "rho", "m", "perm"] + (["S"] if s.solid else [])
     if scalars["derivatives_valid"]:
         names += ["F0", "D0", "W0"] + (["dS0"] if s.solid else [])

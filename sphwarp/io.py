@@ -123,14 +123,15 @@ class OutputLock:
         self.fd = None
 
 
-def exclusive_temp(target: str | os.PathLike) -> tuple[Path, int]:
-    """A new, empty file ``.NAME.<pid>.<random>.part`` beside ``target`` and its open descriptor.
+def exclusive_temp(target: str | os.PathLike, suffix: str = "") -> tuple[Path, int]:
+    """A new, empty file ``.NAME.<pid>.<random>.part`` (+ ``suffix``, for writers that choose a
+    format by it) beside ``target`` and its open descriptor.
 
     Created with O_EXCL (so never through a link planted at the name); :class:`OutputError` if
     the folder is not writable."""
     target = Path(target)
     for _ in range(100):
-        tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(6)}.part")
+        tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(6)}.part{suffix}")
         try:
             return tmp, os.open(tmp, os.O_RDWR | os.O_CREAT | os.O_EXCL | _NOFOLLOW, 0o644)
         except FileExistsError:
@@ -344,6 +345,59 @@ class HDF5Writer:
             else:
                 self.close(status="failed", failure=one_line(exc))
         return False
+
+
+class RunFileError(ValueError):
+    """A file that is not a whole sphwarp run file; the message (one line) says what is wrong."""
+
+
+def check_run_file(f: h5py.File) -> dict:
+    """Check an open run file before reading its frames: the attributes ``dim``, ``n`` and
+    ``config`` (JSON object), and ``t``, ``step``, ``x``, ``v``, ``rho``, ``p`` (``S`` where present)
+    of one number of frames F >= 1 and the shapes N and D imply, numbers stored in this file and
+    written in full (no external or virtual storage or link, no declared-but-unwritten rows).
+    Returns {"dim", "n", "frames", "config"}; :class:`RunFileError` otherwise."""
+    try:
+        dim, n = f.attrs["dim"], f.attrs["n"]
+        config = json.loads(f.attrs["config"])
+    except KeyError as e:
+        raise RunFileError(f"not a sphwarp run file (attribute {e.args[0]} is missing)") from None
+    except (OSError, TypeError, ValueError) as e:
+        raise RunFileError(f"not a sphwarp run file (attribute config: {one_line(e)})") from None
+    ok = isinstance(config, dict)
+    for v in (dim, n):
+        ok = ok and np.ndim(v) == 0 and np.asarray(v).dtype.kind in "iu"
+    if not ok or int(dim) not in (1, 2, 3) or int(n) < 1:
+        raise RunFileError("not a sphwarp run file (attributes dim, n or config malformed)")
+    dim, n = int(dim), int(n)
+    want = {"t": (), "step": (), "x": (n, dim), "v": (n, dim), "rho": (n,), "p": (n,)}
+    if "S" in f:
+        want["S"] = (n, dim, dim)
+    frames = None
+    for name, rest in want.items():
+        link = f.get(name, getlink=True)
+        if link is None:
+            raise RunFileError(f"not a sphwarp run file (dataset {name} is missing)")
+        if not isinstance(link, h5py.HardLink) or not isinstance(f[name], h5py.Dataset):
+            raise RunFileError(f"{name} is not a dataset stored in this file")
+        ds = f[name]
+        if ds.is_virtual or ds.external:
+            raise RunFileError(f"dataset {name} takes its data from other files")
+        if ds.dtype.kind not in "iuf" or ds.dtype.subdtype is not None:
+            raise RunFileError(f"dataset {name} has dtype {ds.dtype}, not numbers")
+        if ds.ndim != 1 + len(rest) or tuple(ds.shape[1:]) != rest:
+            raise RunFileError(
+                f"dataset {name} has shape {ds.shape}, expected (frames, {', '.join(map(str, rest))})"
+            )
+        frames = ds.shape[0] if frames is None else frames
+        if ds.shape[0] != frames:
+            raise RunFileError(f"dataset {name} has {ds.shape[0]} frames, t has {frames}")
+        has_filters = ds.compression is not None or ds.scaleoffset is not None or ds.shuffle
+        if not has_filters and ds.id.get_storage_size() < ds.size * ds.dtype.itemsize:
+            raise RunFileError(f"dataset {name} declares more data than the file stores")
+    if not frames:
+        raise RunFileError("the file has no frames")
+    return {"dim": dim, "n": n, "frames": frames, "config": config}
 
 
 def read_run(path: str | os.PathLike) -> dict:

@@ -132,6 +132,10 @@ def check_value(key: str, spec: Key, value: Any, dim: int) -> Any:
     return x
 
 
+# No scene key means anything beyond this; sums and squares of it stay finite (1e308 overflows).
+MAGNITUDE = 1e100
+
+
 def number(key: str, value: Any, kind: str, accepted: str) -> int | float:
     """A finite float, or an int (a whole float is accepted), else ConfigError."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -144,6 +148,8 @@ def number(key: str, value: Any, kind: str, accepted: str) -> int | float:
         return int(value)
     if not math.isfinite(value):
         raise ConfigError(f"{key} = {value!r}: expected {accepted}")
+    if abs(value) > MAGNITUDE:
+        raise ConfigError(f"{key} = {value!r}: expected {accepted}, at most {MAGNITUDE:g} in size")
     return float(value)
 
 

@@ -49,6 +49,13 @@ def _child_setup() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
+def _size(path: Path) -> int:
+    try:
+        return path.stat().st_size
+    except OSError:
+        return 0
+
+
 def _handler_installed(pid: int) -> bool:
     """Whether the process catches SIGTERM (/proc/PID/status SigCgt): only sphwarp's own code
     installs a SIGTERM handler, first thing when it starts (sphwarp/__main__.py)."""
@@ -100,7 +107,7 @@ def _run_one(case: dict, folder: Path) -> dict:
     handler_s = time.monotonic() - t0  # Python's own start-up, before any line of sphwarp runs
     if not case["early"]:  # wait for the output's temporary file, then a random moment more
         while time.monotonic() < deadline and proc.poll() is None:
-            if any(folder.glob(".o.h5.*.part")):
+            if any(_size(p) > 0 for p in folder.glob(".o.h5.*.part")):  # not the empty probe of setup
                 started_writing = True
                 break
             time.sleep(0.01)

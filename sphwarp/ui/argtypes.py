@@ -25,7 +25,9 @@ def number(kind: type = float, lo: float | None = None, hi: float | None = None,
             v = kind(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        bad = not math.isfinite(v) or (lo is not None and (v < lo or (strict and v == lo)))
+        # an int has no inf (and a 400-digit one overflows isfinite)
+        low = lo is not None and (v < lo or (strict and v == lo))
+        bad = (kind is float and not math.isfinite(v)) or low
         if bad or (hi is not None and v > hi):
             raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
         return v

@@ -130,9 +130,16 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("file", help="HDF5 run file (sphwarp run --out)")
     rd.add_argument("--out", required=True, help="movie.mp4, movie.gif or a folder for PNG frames")
     rd.add_argument("--field", choices=SOLID_FIELDS, default="pressure")
-    rd.add_argument("--fps", type=positive_float, default=10.0, help="frames per second (default 10)")
-    rd.add_argument("--size", type=positive_int, default=640, help="plot size in pixels (default 640)")
-    rd.add_argument("--range", type=float, nargs=2, metavar=("MIN", "MAX"), help="fixed colour range")
+    rd.add_argument(
+        "--fps",
+        type=number(float, 0.01, 1000.0),
+        default=10.0,
+        help="frames per second (default 10)",
+    )
+    rd.add_argument(
+        "--size", type=number(int, 16, 8192), default=640, help="plot size in pixels (default 640)"
+    )
+    rd.add_argument("--range", type=number(float), nargs=2, metavar=("MIN", "MAX"), help="fixed colour range")
 
     c = sub.add_parser("check", help="run a paper test case and print its metrics")
     c.add_argument("case", choices=["expansion_1d", "disk", "rings", "box_tank"])
@@ -161,7 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", default="out/accuracy", help="accuracy: folder for CSV + PNG (default out/accuracy)"
     )
     b.add_argument("--quick", action="store_true", help="accuracy: coarse resolutions only")
-    b.add_argument("--n", type=positive_int, nargs="+", help="speed: particle counts")
+    b.add_argument("--n", type=number(int, 1, 10**12), nargs="+", help="speed: particle counts")
     b.add_argument("--device", type=_device, default=None)
     b.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     b.add_argument(
@@ -180,14 +187,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     b.add_argument(
         "--seconds",
-        type=positive_float,
+        type=number(float, 0.0, 86400.0, strict=True),
         default=3.0,
         help="scenes: timed seconds per scene, after the warm-up (default 3)",
     )
     b.add_argument("--no-startup", action="store_true", help="speed: skip the cold/warm start-up probe")
     b.add_argument(
         "--baseline-n",
-        type=int,
+        type=number(int, 0, 10**12),
         default=160_000,
         metavar="N",
         help="speed: N of the NumPy + cKDTree reference step (default 160000; 0: skip)",
@@ -265,7 +272,7 @@ def _output_path(path: str, force: bool, what: str) -> Path:
     if out.suffix not in (".h5", ".hdf5"):
         raise UsageError(f"{what} {path!r}: expected a .h5 or .hdf5 file name")
     kind = "checkpoint file" if what == "--checkpoint" else "output file"
-    if out.exists() and not force:
+    if os.path.lexists(out) and not force:  # a link, even a dangling one, counts
         raise UsageError(f"{kind} {path!r} exists: pass --force to overwrite it")
     xdmf = out.with_suffix(".xdmf")
     if what == "--out" and xdmf.exists() and not force:
@@ -389,7 +396,7 @@ def _run_setup(args, stack):
     out_locks, _ = _claim_outputs(out, ckpt, args.force, stack)
     try:
         sim = Simulation(config, device=args.device)
-    except (MemoryError, RuntimeError) as e:  # e.g. more particles than the device holds
+    except (MemoryError, RuntimeError, ValueError) as e:  # more than the device holds, no particles
         raise UsageError(
             f"cannot set up {config.scene} on {args.device or 'the default device'}: {e}"
         ) from None
@@ -617,8 +624,8 @@ def cmd_view(args) -> int:
         _check_view_address(args)
         try:
             viewer = ReplayViewer(args.scene, host=args.host, port=args.port, fps=max(1.0, args.fps))
-        except (OSError, KeyError, ValueError) as e:
-            raise UsageError(f"cannot replay {args.scene!r}: {e}") from None
+        except (OSError, KeyError, ValueError, TypeError, IndexError) as e:
+            raise UsageError(f"cannot replay {args.scene!r}: {' '.join(str(e).split())}") from None
         _warn_remote(args, viewer)
         print(f"sphwarp replay: {viewer.url}  ({viewer.frames} frames; Ctrl-C stops)", flush=True)
         viewer.start()
@@ -656,7 +663,7 @@ def cmd_render(args) -> int:
         path = render_file(
             src, out, field=args.field, fps=args.fps, size=args.size, vrange=args.range, progress=bar
         )
-    except (RuntimeError, ValueError, OSError, KeyError, TypeError, IndexError, AttributeError) as e:
+    except (RuntimeError, ValueError, OSError, KeyError, TypeError, IndexError, ArithmeticError) as e:
         what = " ".join(str(e).split()) or type(e).__name__
         raise UsageError(f"cannot render {args.file!r}: {what}") from None
     finally:
@@ -732,7 +739,21 @@ def _bench_scenes_cmd(args) -> int:
     return 0
 
 
+def _check_bench_sizes(args, cases, device: str) -> None:
+    """Every size asked for fits in memory (MemoryLimitError, exit 2), before anything is timed."""
+    from sphwarp.experiments import bench
+    from sphwarp.resources import check_memory
+
+    for case in cases:
+        for n in args.n or []:
+            check_memory(load_scene(case, bench.case_overrides(case, n)), device)
+    if args.baseline_n:
+        check_memory(load_scene("disk", bench.lattice_overrides(args.baseline_n)), "cpu")
+
+
 def _read_bench_json(path: str) -> dict:
+    if not Path(path).is_file():  # also never open a FIFO, which would block
+        raise UsageError(f"--plot-with {path}: not a plain file")
     try:
         lines = Path(path).read_text().strip().splitlines()
         res = json.loads(lines[-1])
@@ -747,8 +768,6 @@ def _bench_speed(args) -> int:
     from sphwarp.experiments import bench, output
     from sphwarp.simulation import default_device
 
-    if args.baseline_n < 0:
-        raise UsageError(f"--baseline-n must be >= 0, got {args.baseline_n}")
     if args.csv is not None:
         writable_file(args.csv, "--csv")
     if args.plot is not None:
@@ -762,6 +781,7 @@ def _bench_speed(args) -> int:
     _check_device(args.device)
     device = args.device or default_device()
     cases = args.cases or bench.DEFAULT_CASES
+    _check_bench_sizes(args, cases, device)
     info = bench.run_info(device)
     print(
         f"device {info['device']} ({info['device_name']}), warp {info['warp_version']}, "

@@ -10,7 +10,9 @@ a folder of PNGs do not.
 from __future__ import annotations
 
 import importlib.util
+import math
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -80,9 +82,13 @@ class Camera:
     def pixels(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         xy = np.zeros((x.shape[0], 2))
         xy[:, : min(x.shape[1], 2)] = x[:, :2]
-        px = np.round((xy[:, 0] - self.centre[0]) * self.scale + self.width / 2).astype(int)
-        py = np.round(self.height / 2 - (xy[:, 1] - self.centre[1]) * self.scale).astype(int)
-        return px, py
+        with np.errstate(invalid="ignore", over="ignore"):
+            px = (xy[:, 0] - self.centre[0]) * self.scale + self.width / 2
+            py = self.height / 2 - (xy[:, 1] - self.centre[1]) * self.scale
+        # a position that is not finite or far outside lands off the picture (not in a cast warning)
+        far = 4.0 * (self.width + self.height)
+        px, py = (np.clip(np.nan_to_num(a, nan=-far), -far, far) for a in (px, py))
+        return np.round(px).astype(int), np.round(py).astype(int)
 
 
 def rasterise(
@@ -139,7 +145,6 @@ def render_file(
     Returns the path written.
     """
     import h5py
-    import imageio.v2 as imageio
 
     if field not in SOLID_FIELDS:
         raise ValueError(f"unknown field {field!r} (expected one of {', '.join(SOLID_FIELDS)})")
@@ -150,18 +155,19 @@ def render_file(
             "writing .mp4 needs imageio-ffmpeg: pip install imageio-ffmpeg, or write a .gif or a frames/ "
             "folder"
         )
-    with h5py.File(path, "r") as f:
-        t, steps = f["t"][()], f["step"][()]
-        nf = len(t)
-        if nf == 0:
-            raise ValueError(f"{path}: the file has no frames")
-        dim = int(f.attrs["dim"])
-        import json
+    from sphwarp.io import check_run_file
 
-        dp = float(json.loads(f.attrs["config"]).get("dp", 0.0))
+    with h5py.File(path, "r") as f:
+        info = check_run_file(f)  # before a frame is read: shapes, storage, F >= 1
+        t, steps = f["t"][()], f["step"][()]
+        nf, dim = info["frames"], info["dim"]
+        dp = info["config"].get("dp", 0.0)
+        dp = float(dp) if isinstance(dp, (int, float)) and math.isfinite(dp) and dp > 0 else 0.0
         x0, x1 = f["x"][0], f["x"][-1]
         lo = np.minimum(x0.min(axis=0), x1.min(axis=0))
         hi = np.maximum(x0.max(axis=0), x1.max(axis=0))
+        if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+            raise ValueError(f"{path}: the first or last frame's positions are not finite")
         pad = 0.02 * float(np.max(hi - lo)) + dp
         lo, hi = lo - pad, hi + pad
         if vrange is None:  # fixed over the movie: percentiles of a sample of frames
@@ -170,45 +176,76 @@ def render_file(
             sample = sample[np.isfinite(sample)]
             lo_v, hi_v = np.percentile(sample, [1, 99]) if sample.size else (0.0, 1.0)
             vrange = (float(lo_v), float(hi_v) if hi_v > lo_v else float(lo_v) + 1e-12)
-        bar_w = 120
-        width, height = size + bar_w, size
-        width += (-width) % 16  # codecs want multiples of 16
         cam = Camera(lo[: max(dim, 1)], hi[: max(dim, 1)], size, size, margin=10)
         radius = max(0.5 * dp * cam.scale, 1.0) if dp > 0 else 1.5
-        if dim == 1:
-            radius = max(radius, 2.0)
-        writer = None
+        radius = min(max(radius, 2.0) if dim == 1 else radius, size / 8)  # a dp beyond the view
+        # written under a temporary name beside ``out`` (a folder: a temporary folder), put in
+        # place when whole: a file that breaks half-way leaves nothing behind
+        from sphwarp.io import _discard, exclusive_temp
+
+        tmp, fd = exclusive_temp(out, "" if kind == "frames" else kind)
+        os.close(fd)
         if kind == "frames":
-            out.mkdir(parents=True, exist_ok=True)
-        elif kind == ".gif":
-            writer = imageio.get_writer(out, mode="I", duration=1000.0 / fps, loop=0)
-        else:
-            writer = imageio.get_writer(out, fps=fps, codec="libx264", quality=8, macro_block_size=16)
-
-        class _State:
-            t = 0.0
-            step_count = 0
-
-        state = _State()
+            _discard(tmp)
+            tmp.mkdir()
         try:
-            for k in range(nf):
-                x = f["x"][k]
-                vals = frame_values(f, field, k)
-                cols = colormap((vals - vrange[0]) / (vrange[1] - vrange[0]))
-                plot = rasterise(x, cols, cam, radius)
-                img = np.zeros((height, width, 3), dtype=np.uint8)
-                img[:] = (18, 18, 24)
-                img[:, :size] = plot
-                colour_bar(img, vrange[0], vrange[1], size + 8)
-                draw_text(img, f"t = {t[k]:.4f}", 10, 10, 3)
-                if kind == "frames":
-                    imageio.imwrite(out / f"frame_{k:05d}.png", img)
-                else:
-                    writer.append_data(img)
-                state.t, state.step_count = float(t[k]), int(steps[k])
-                if progress:
-                    progress(state, (k + 1) / nf)
-        finally:
-            if writer is not None:
-                writer.close()
+            _render_frames(f, tmp, kind, field, fps, (t, steps), vrange, cam, radius, size, progress)
+            if kind != "frames":
+                os.replace(tmp, out)
+            elif not out.exists():
+                tmp.rename(out)
+            else:  # into an existing folder: its frame files are replaced, the rest kept
+                for frame in sorted(tmp.iterdir()):
+                    os.replace(frame, out / frame.name)
+                tmp.rmdir()
+        except BaseException:
+            if tmp.is_dir():
+                shutil.rmtree(tmp, ignore_errors=True)
+            else:
+                _discard(tmp)
+            raise
     return out
+
+
+def _render_frames(f, out: Path, kind: str, field, fps, index, vrange, cam, radius, size, progress) -> None:
+    """Draw every frame of the open run file ``f`` (``index``: its t and step) into ``out``, a
+    movie file (``kind`` .gif or .mp4) or a folder of PNG files (``kind`` frames)."""
+    import imageio.v2 as imageio
+
+    t, steps = index
+    nf = len(t)
+    bar_w = 120
+    width, height = size + bar_w, size
+    width += (-width) % 16  # codecs want multiples of 16
+    writer = None
+    if kind == ".gif":
+        writer = imageio.get_writer(out, mode="I", duration=1000.0 / fps, loop=0)
+    elif kind == ".mp4":
+        writer = imageio.get_writer(out, fps=fps, codec="libx264", quality=8, macro_block_size=16)
+
+    class _State:
+        t = 0.0
+        step_count = 0
+
+    state = _State()
+    try:
+        for k in range(nf):
+            x = f["x"][k]
+            vals = frame_values(f, field, k)
+            cols = colormap((vals - vrange[0]) / (vrange[1] - vrange[0]))
+            plot = rasterise(x, cols, cam, radius)
+            img = np.zeros((height, width, 3), dtype=np.uint8)
+            img[:] = (18, 18, 24)
+            img[:, :size] = plot
+            colour_bar(img, vrange[0], vrange[1], size + 8)
+            draw_text(img, f"t = {t[k]:.4f}", 10, 10, 3)
+            if kind == "frames":
+                imageio.imwrite(out / f"frame_{k:05d}.png", img)
+            else:
+                writer.append_data(img)
+            state.t, state.step_count = float(t[k]), int(steps[k])
+            if progress:
+                progress(state, (k + 1) / nf)
+    finally:
+        if writer is not None:
+            writer.close()

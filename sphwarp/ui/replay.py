@@ -18,22 +18,28 @@ class ReplayViewer(Display):
     def __init__(self, path: str | Path, host: str = "127.0.0.1", port: int = 8080, fps: float = 10.0):
         import h5py
 
+        from sphwarp.io import check_run_file
+
         self.path = Path(path)
         self.f = h5py.File(self.path, "r")
         f = self.f
+        try:
+            info = check_run_file(f)  # shapes and storage, before a frame is read
+        except BaseException:
+            f.close()
+            raise
         self.t = f["t"][()]
         self.steps = f["step"][()]
-        self.frames = len(self.t)
-        if self.frames == 0:
-            raise ValueError(f"{self.path}: the file has no frames")
-        dim = int(f.attrs["dim"])
-        import json
-
-        config = json.loads(f.attrs["config"])
+        self.frames = info["frames"]
+        dim = info["dim"]
         x = f["x"]
         lo = np.min([x[0].min(axis=0), x[-1].min(axis=0)], axis=0)
         hi = np.max([x[0].max(axis=0), x[-1].max(axis=0)], axis=0)
-        dp = float(config.get("dp", 1.0))
+        if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+            f.close()
+            raise ValueError(f"{self.path}: the first or last frame's positions are not finite")
+        dp = info["config"].get("dp", 1.0)
+        dp = float(dp) if isinstance(dp, (int, float)) and np.isfinite(dp) and dp > 0 else 1.0
         super().__init__(dim, lo - 2 * dp, hi + 2 * dp, dp, host, port, f"sphwarp replay {self.path.name}")
         self.playing = False
         self.fps = fps

@@ -30,7 +30,7 @@ def test_fifty_sigterm_and_fifty_sigint_all_stop_cleanly():
     res = json.loads(r.stdout.strip().splitlines()[-1])
     tally, failures = res["tally"], res["failures"]
     print(tally)
-    assert not failures, failures[:5]
+    assert not failures, [(f["id"], f["signal"], f["faults"], f["stderr_tail"], f["delay"]) for f in failures]
     assert r.returncode == 0, r.stderr[-2000:]
     assert tally["sigterm"] == RUNS and tally["sigint"] == RUNS and tally["exit_130"] == 2 * RUNS
     assert tally["every_1_checkpoint_every_1"] >= RUNS // 2 and tally["early"] >= 5 and tally["twice"] >= 5
