@@ -396,6 +396,8 @@ def _run_setup(args, stack):
     out_locks, _ = _claim_outputs(out, ckpt, args.force, stack)
     try:
         sim = Simulation(config, device=args.device)
+    except ConfigError:  # the memory check's own one line
+        raise
     except (MemoryError, RuntimeError, ValueError) as e:  # more than the device holds, no particles
         raise UsageError(
             f"cannot set up {config.scene} on {args.device or 'the default device'}: {e}"
