@@ -603,12 +603,14 @@ def _view_sim(args, sim, out, out_locks) -> int:
         f"pauses at {until}; Ctrl-C stops)",
         flush=True,
     )
-    viewer.start()
-    try:
-        viewer.wait()
-    except KeyboardInterrupt:
-        pass
-    path = viewer.stop()
+    from sphwarp.ui.progress import StopSignals
+
+    # SIGINT / SIGTERM only set a flag that the wait polls (deferred: no exception lands inside
+    # the viewer's locks or the writer), then the viewer stops and closes --out
+    with StopSignals() as stop, stop.deferred():
+        viewer.start()
+        viewer.wait(lambda: stop.requested)
+        path = viewer.stop()
     if path:
         print(f"wrote {path} ({writer.frames} frames) and {path.with_suffix('.xdmf')}", file=sys.stderr)
     print(f"stopped: t = {sim.t:.6g}, {sim.step_count} steps")

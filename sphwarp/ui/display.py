@@ -156,11 +156,12 @@ class Readout:
 class Waitable:
     """``wait()`` for the objects with a ``_stop`` event and a ``stop()``."""
 
-    def wait(self) -> None:
-        """Block until Ctrl-C or :meth:`stop` (KeyboardInterrupt propagates after stopping)."""
+    def wait(self, requested=None) -> None:
+        """Block until Ctrl-C, :meth:`stop` or ``requested()`` (a stop asked for by a signal
+        handler that only sets a flag); KeyboardInterrupt propagates after stopping."""
         try:
-            while not self._stop.is_set():
-                time.sleep(0.2)
+            while not self._stop.is_set() and not (requested and requested()):
+                time.sleep(0.1)
         finally:
             self.stop()
 

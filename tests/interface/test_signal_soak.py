@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -36,3 +38,31 @@ def test_fifty_sigterm_and_fifty_sigint_all_stop_cleanly():
     assert tally["every_1_checkpoint_every_1"] >= RUNS // 2 and tally["early"] >= 5 and tally["twice"] >= 5
     assert tally["max_stop_s"] <= 2.0  # the issue's bound (the tool checks each run against it too)
     assert tally["wrote_output"] >= RUNS  # most runs were stopped while writing
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["sigterm", "sigint"])
+def test_signal_under_view_closes_the_output(tmp_path, sig):
+    """`run --view --out`: SIGTERM or Ctrl-C closes the file (exit 130), no .part or .lock left."""
+    pytest.importorskip("viser")
+    from sphwarp.io import read_run
+
+    out = tmp_path / "v.h5"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sphwarp", "run", "lattice_1d", "--view", "--port", "0", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None and not list(tmp_path.glob(".v.h5.*.part")):
+        time.sleep(0.05)
+    time.sleep(1.0)  # a few frames
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert not [p.name for p in tmp_path.iterdir() if p.name.endswith((".part", ".lock"))]
+    d = read_run(out)
+    assert d["attrs"]["status"] == "interrupted" and len(d["step"]) >= 1
