@@ -16,7 +16,16 @@ from pathlib import Path
 from sphwarp.analysis.fields import SOLID_FIELDS
 from sphwarp.config import ConfigError, builtin_scenes, load_scene, parse_override
 from sphwarp.ui import dispersion_cli
-from sphwarp.ui.argtypes import UsageError, number, port, positive_float, positive_int
+from sphwarp.ui.argtypes import (
+    UsageError,
+    number,
+    port,
+    positive_float,
+    positive_int,
+    utf8_name,
+    writable_file,
+    writable_folder,
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -121,9 +130,16 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("file", help="HDF5 run file (sphwarp run --out)")
     rd.add_argument("--out", required=True, help="movie.mp4, movie.gif or a folder for PNG frames")
     rd.add_argument("--field", choices=SOLID_FIELDS, default="pressure")
-    rd.add_argument("--fps", type=positive_float, default=10.0, help="frames per second (default 10)")
-    rd.add_argument("--size", type=positive_int, default=640, help="plot size in pixels (default 640)")
-    rd.add_argument("--range", type=float, nargs=2, metavar=("MIN", "MAX"), help="fixed colour range")
+    rd.add_argument(
+        "--fps",
+        type=number(float, 0.01, 1000.0),
+        default=10.0,
+        help="frames per second (default 10)",
+    )
+    rd.add_argument(
+        "--size", type=number(int, 16, 8192), default=640, help="plot size in pixels (default 640)"
+    )
+    rd.add_argument("--range", type=number(float), nargs=2, metavar=("MIN", "MAX"), help="fixed colour range")
 
     c = sub.add_parser("check", help="run a paper test case and print its metrics")
     c.add_argument("case", choices=["expansion_1d", "disk", "rings", "box_tank"])
@@ -152,7 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", default="out/accuracy", help="accuracy: folder for CSV + PNG (default out/accuracy)"
     )
     b.add_argument("--quick", action="store_true", help="accuracy: coarse resolutions only")
-    b.add_argument("--n", type=positive_int, nargs="+", help="speed: particle counts")
+    b.add_argument("--n", type=number(int, 1, 10**12), nargs="+", help="speed: particle counts")
     b.add_argument("--device", type=_device, default=None)
     b.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     b.add_argument(
@@ -171,14 +187,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     b.add_argument(
         "--seconds",
-        type=positive_float,
+        type=number(float, 0.0, 86400.0, strict=True),
         default=3.0,
         help="scenes: timed seconds per scene, after the warm-up (default 3)",
     )
     b.add_argument("--no-startup", action="store_true", help="speed: skip the cold/warm start-up probe")
     b.add_argument(
         "--baseline-n",
-        type=int,
+        type=number(int, 0, 10**12),
         default=160_000,
         metavar="N",
         help="speed: N of the NumPy + cKDTree reference step (default 160000; 0: skip)",
@@ -251,11 +267,12 @@ def _output_path(path: str, force: bool, what: str) -> Path:
     exists, and (without --force) neither it nor, for --out, its .xdmf companion there already."""
     if not path.strip():
         raise UsageError(f"{what} is empty: expected a .h5 or .hdf5 file name")
+    utf8_name(path, what)  # the .xdmf names the file in text
     out = Path(path)
     if out.suffix not in (".h5", ".hdf5"):
         raise UsageError(f"{what} {path!r}: expected a .h5 or .hdf5 file name")
     kind = "checkpoint file" if what == "--checkpoint" else "output file"
-    if out.exists() and not force:
+    if os.path.lexists(out) and not force:  # a link, even a dangling one, counts
         raise UsageError(f"{kind} {path!r} exists: pass --force to overwrite it")
     xdmf = out.with_suffix(".xdmf")
     if what == "--out" and xdmf.exists() and not force:
@@ -379,7 +396,9 @@ def _run_setup(args, stack):
     out_locks, _ = _claim_outputs(out, ckpt, args.force, stack)
     try:
         sim = Simulation(config, device=args.device)
-    except (MemoryError, RuntimeError) as e:  # e.g. more particles than the device holds
+    except ConfigError:  # the memory check's own one line
+        raise
+    except (MemoryError, RuntimeError, ValueError) as e:  # more than the device holds, no particles
         raise UsageError(
             f"cannot set up {config.scene} on {args.device or 'the default device'}: {e}"
         ) from None
@@ -584,12 +603,14 @@ def _view_sim(args, sim, out, out_locks) -> int:
         f"pauses at {until}; Ctrl-C stops)",
         flush=True,
     )
-    viewer.start()
-    try:
-        viewer.wait()
-    except KeyboardInterrupt:
-        pass
-    path = viewer.stop()
+    from sphwarp.ui.progress import StopSignals
+
+    # SIGINT / SIGTERM only set a flag that the wait polls (deferred: no exception lands inside
+    # the viewer's locks or the writer), then the viewer stops and closes --out
+    with StopSignals() as stop, stop.deferred():
+        viewer.start()
+        viewer.wait(lambda: stop.requested)
+        path = viewer.stop()
     if path:
         print(f"wrote {path} ({writer.frames} frames) and {path.with_suffix('.xdmf')}", file=sys.stderr)
     print(f"stopped: t = {sim.t:.6g}, {sim.step_count} steps")
@@ -607,8 +628,8 @@ def cmd_view(args) -> int:
         _check_view_address(args)
         try:
             viewer = ReplayViewer(args.scene, host=args.host, port=args.port, fps=max(1.0, args.fps))
-        except (OSError, KeyError, ValueError) as e:
-            raise UsageError(f"cannot replay {args.scene!r}: {e}") from None
+        except (OSError, KeyError, ValueError, TypeError, IndexError) as e:
+            raise UsageError(f"cannot replay {args.scene!r}: {' '.join(str(e).split())}") from None
         _warn_remote(args, viewer)
         print(f"sphwarp replay: {viewer.url}  ({viewer.frames} frames; Ctrl-C stops)", flush=True)
         viewer.start()
@@ -633,8 +654,12 @@ def cmd_render(args) -> int:
     out = Path(args.out)
     if out.suffix.lower() not in (".mp4", ".gif") and out.suffix:
         raise UsageError(f"--out {args.out!r}: expected movie.mp4, movie.gif or a folder name")
-    if not out.parent.exists():
-        raise UsageError(f"output folder {str(out.parent)!r} does not exist")
+    if out.suffix:
+        writable_file(args.out, "--out")
+    else:
+        writable_folder(args.out, "--out")
+    if _same_file(src, out):
+        raise UsageError(f"--out {args.out!r} is the run file being rendered")
     if args.range and not args.range[1] > args.range[0]:
         raise UsageError("--range MIN MAX needs MAX > MIN")
     bar = Progress(f"render {src.name} -> {out.name}")
@@ -642,8 +667,9 @@ def cmd_render(args) -> int:
         path = render_file(
             src, out, field=args.field, fps=args.fps, size=args.size, vrange=args.range, progress=bar
         )
-    except (RuntimeError, ValueError, OSError, KeyError) as e:
-        raise UsageError(str(e)) from None
+    except (RuntimeError, ValueError, OSError, KeyError, TypeError, IndexError, ArithmeticError) as e:
+        what = " ".join(str(e).split()) or type(e).__name__
+        raise UsageError(f"cannot render {args.file!r}: {what}") from None
     finally:
         bar.close()
     print(f"wrote {path}")
@@ -677,6 +703,7 @@ def cmd_bench(args) -> int:
     if args.what == "accuracy":
         from sphwarp.experiments.accuracy import run_all
 
+        writable_folder(args.out, "--out")
         _check_device(args.device)
         res = run_all(
             args.out,
@@ -697,6 +724,8 @@ def _bench_scenes_cmd(args) -> int:
     from sphwarp.experiments import bench, bench_scenes, output
     from sphwarp.simulation import default_device
 
+    if args.csv is not None:
+        writable_file(args.csv, "--csv")
     _check_device(args.device)
     device = args.device or default_device()
     info = bench.run_info(device)
@@ -714,7 +743,21 @@ def _bench_scenes_cmd(args) -> int:
     return 0
 
 
+def _check_bench_sizes(args, cases, device: str) -> None:
+    """Every size asked for fits in memory (MemoryLimitError, exit 2), before anything is timed."""
+    from sphwarp.experiments import bench
+    from sphwarp.resources import check_memory
+
+    for case in cases:
+        for n in args.n or []:
+            check_memory(load_scene(case, bench.case_overrides(case, n)), device)
+    if args.baseline_n:
+        check_memory(load_scene("disk", bench.lattice_overrides(args.baseline_n)), "cpu")
+
+
 def _read_bench_json(path: str) -> dict:
+    if not Path(path).is_file():  # also never open a FIFO, which would block
+        raise UsageError(f"--plot-with {path}: not a plain file")
     try:
         lines = Path(path).read_text().strip().splitlines()
         res = json.loads(lines[-1])
@@ -729,8 +772,10 @@ def _bench_speed(args) -> int:
     from sphwarp.experiments import bench, output
     from sphwarp.simulation import default_device
 
-    if args.baseline_n < 0:
-        raise UsageError(f"--baseline-n must be >= 0, got {args.baseline_n}")
+    if args.csv is not None:
+        writable_file(args.csv, "--csv")
+    if args.plot is not None:
+        writable_file(args.plot, "--plot", (".png", ".pdf", ".svg"))
     if args.plot:
         try:
             output.pyplot("--plot")
@@ -740,6 +785,7 @@ def _bench_speed(args) -> int:
     _check_device(args.device)
     device = args.device or default_device()
     cases = args.cases or bench.DEFAULT_CASES
+    _check_bench_sizes(args, cases, device)
     info = bench.run_info(device)
     print(
         f"device {info['device']} ({info['device_name']}), warp {info['warp_version']}, "
@@ -808,6 +854,7 @@ def _bench_speed(args) -> int:
 def cmd_stress(args) -> int:
     from sphwarp.experiments.stress import SWEEPS, StressError, run
 
+    writable_folder(args.out, "--out")
     try:
         run(
             args.out,
