@@ -193,7 +193,7 @@ class Viewer(Waitable):
     def step_once(self) -> None:
         """Pause, then advance exactly one step."""
         self.set_playing(False)
-        self._command(self._advance)
+        self._command(lambda: self._advance(most=1))
 
     def reset(self) -> None:
         """Back to t = 0 and the initial positions (paused state is kept).  Refused (RuntimeError)
@@ -235,11 +235,11 @@ class Viewer(Waitable):
         self._threads.append(th)
         return self
 
-    def _advance(self) -> None:
+    def _advance(self, most: int | None = None) -> None:
         sim = self.sim
         # a block of steps (one graph replay where the scene allows), cut at the next frame written
         # and at a pause asked for; one step where a pause at a time is asked for
-        n = 1 if self.pause_at_t is not None else sim.block_steps
+        n = 1 if self.pause_at_t is not None else (most or sim.block_steps)
         if self.writer is not None and self.every:
             n = min(n, self.every - sim.step_count % self.every)
         if self.pause_at_step is not None:
