@@ -188,6 +188,10 @@ def bench_size(n: int, device: str | None = None, repeat: int = 3, case: str = "
     keys = case_overrides(case, n)
     sim = runner.simulation(case, keys, device)
     sim.step(3)
+    # the neighbours after 3 steps, before the timed ones (how far the state moves in those depends
+    # on the speed); the interior: particles whose whole support lies inside, a dp to spare
+    inner = keys["radius"] - 2.0 * sim.h - sim.dp if "radius" in keys else None
+    neighbours = neighbour_stats(sim, inner)
 
     def rhs():
         sim.system.evaluate(start=False)  # the predicted-state slots; S and dS for solids
@@ -198,8 +202,6 @@ def bench_size(n: int, device: str | None = None, repeat: int = 3, case: str = "
     t_rhs = timed(rhs, sim.device, repeat=repeat)
     builds0, steps0 = sim.nlist.builds, sim.step_count
     t_step = timed(step, sim.device, repeat=repeat, min_calls=STEP_BATCH)
-    # the interior of the disk or ball: particles whose whole support lies inside, a dp to spare
-    inner = keys["radius"] - 2.0 * sim.h - sim.dp if "radius" in keys else None
     return {
         "case": case,
         "n_requested": n,
@@ -213,7 +215,7 @@ def bench_size(n: int, device: str | None = None, repeat: int = 3, case: str = "
         "ms_per_step": 1e3 * t_step,
         "ns_per_particle_step": 1e9 * t_step / sim.n,
         "list_builds_per_step": (sim.nlist.builds - builds0) / max(sim.step_count - steps0, 1),
-        **neighbour_stats(sim, inner),
+        **neighbours,
         "wall_s": time.perf_counter() - wall,
     }
 
