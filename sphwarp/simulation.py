@@ -18,7 +18,7 @@ import warp as wp
 
 import sphwarp.checkpoint as checkpoint
 from sphwarp.config import Config, load_scene
-from sphwarp.core import integrators
+from sphwarp.core import integrators, quiet
 from sphwarp.core.clock import DT, Clock
 from sphwarp.core.evaluation import Physics, RightHandSide
 from sphwarp.core.graphs import (
@@ -48,7 +48,7 @@ __all__ = ["Simulation", "SimulationError", "default_device", "physics_of"]
 
 def default_device() -> str:
     """``cuda:0`` when a GPU is present, else ``cpu``."""
-    wp.init()
+    quiet.init()
     return "cuda:0" if wp.is_cuda_available() else "cpu"
 
 
@@ -89,6 +89,7 @@ class Simulation:
     ):
         self.config = config
         check_memory(config, device)  # the host's share, before Warp starts or the builder runs
+        quiet.init()  # Warp without its greeting and missing-CUDA warning (sphwarp.core.quiet)
         self.device = wp.get_device(device or default_device())
         on_cpu = self.device.is_cpu
         check_memory(config, str(self.device), None if on_cpu else self.device.free_memory)
