@@ -4,7 +4,9 @@ A signal must stop the command at any moment, also while Python is still importi
 NumPy (a third of a second), before the command's own handling
 (:class:`sphwarp.ui.progress.StopSignals`) is in place.  So the first thing done is to make
 SIGINT and SIGTERM exit at once with 130: nothing is written before the command starts, so there
-is nothing to clean up.  Once the imports are done, both raise KeyboardInterrupt (exit 130 with
+is nothing to clean up.  Warp is imported only by the commands that use it (``run``, ``check``,
+...: :func:`sphwarp.ui.cli.main`, still covered), so ``--help``, ``--version``, ``scenes`` and
+``keys`` start at once.  Once the imports are done, both raise KeyboardInterrupt (exit 130 with
 the command's cleanup) until the command installs its own handling.
 """
 
@@ -30,11 +32,9 @@ def _handle(handler) -> None:
 def entry() -> int:
     """Run the command line (:func:`sphwarp.ui.cli.main`) with the signal handling above."""
     _handle(_exit_now)
-    from sphwarp.simulation import Simulation  # noqa: F401  (the heavy imports, still covered)
-    from sphwarp.ui.cli import main
+    from sphwarp.ui.cli import main  # Warp is imported in main, for the commands that need it
 
-    _handle(signal.default_int_handler)
-    return main()
+    return main(ready=lambda: _handle(signal.default_int_handler))
 
 
 if __name__ == "__main__":

@@ -38,8 +38,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sphwarp.core.kernels import cubic_d2wdr2_np, cubic_dwdr_np, cubic_w_np, kernel_norm
-
 HESSIANS = ("directional", "laplacian")
 R_MODELS = ("constant", "perturbed")
 BRANCHES = ("longitudinal", "transverse")
@@ -148,6 +146,8 @@ class Sums:
 
 def lattice_sums(p: Lattice, k) -> Sums:
     """M1, M2 ((3.13), (3.14) as matrices), S3 (3.15) and S4 as vectors, for |k| along p's direction."""
+    from sphwarp.core.kernels import cubic_d2wdr2_np, cubic_dwdr_np, cubic_w_np  # Warp: on first use
+
     k = np.atleast_1d(np.asarray(k, dtype=np.float64))
     s = _neighbours(p.h, p.dim)
     r = np.linalg.norm(s, axis=1)
@@ -346,5 +346,7 @@ def short_wavelength_factors(p: Lattice) -> tuple[float, float]:
     """
     S = lattice_sums(p, np.array([math.pi]))
     kh = p.direction
+    from sphwarp.core.kernels import kernel_norm  # imports Warp: only when computed
+
     u = 3.0 * kernel_norm(2 if p.dim == 2 else 1, p.h) / p.h**2
     return 2.0 * float(kh @ S.M1[0] @ kh) / u, float(kh @ S.M2[0] @ kh) / u

@@ -6,7 +6,10 @@ section 4 (the elastic solid, (4.7)-(4.8)).
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # NumPy is imported where used: `sphwarp --help` lists the fields without it
+    import numpy as np
 
 FIELDS = ("pressure", "density", "speed")
 SOLID_FIELDS = (*FIELDS, "stress")  # stress: solids only (the file or scene has S)
@@ -14,6 +17,8 @@ SOLID_FIELDS = (*FIELDS, "stress")  # stress: solids only (the file or scene has
 
 def equivalent_stress(S: np.ndarray) -> np.ndarray:
     """sqrt(3/2 S:S) of the deviatoric stress S (N, D, D); in 2D plane strain S^zz = -(S^xx + S^yy)."""
+    import numpy as np
+
     ss = np.sum(S * S, axis=(1, 2))
     if S.shape[1] == 2:
         ss = ss + (S[:, 0, 0] + S[:, 1, 1]) ** 2
@@ -24,6 +29,8 @@ def field_values(
     field: str, rho: np.ndarray, p: np.ndarray, v: np.ndarray, S: np.ndarray | None = None
 ) -> np.ndarray:
     """The per-particle values a colour map shows for ``field`` (stress needs S, solids only)."""
+    import numpy as np
+
     if field == "stress":
         if S is None:
             raise ValueError("colour by stress needs a solid scene (it has a stress S)")

@@ -1,4 +1,4 @@
-"""The `sphwarp` command: run, scenes, check, bench.
+"""The `sphwarp` command: run, scenes, keys, check, bench.
 
 Every user error (bad scene, key, value, file, device) prints one line ``sphwarp: error: ...`` and
 exits with code 2 before any output file is touched.
@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from sphwarp.analysis.fields import SOLID_FIELDS
-from sphwarp.config import ConfigError, builtin_scenes, load_scene, parse_override
+from sphwarp.schema import ConfigError
 from sphwarp.ui import dispersion_cli
 from sphwarp.ui.argtypes import (
     UsageError,
@@ -26,6 +26,14 @@ from sphwarp.ui.argtypes import (
     writable_file,
     writable_folder,
 )
+
+
+def load_scene(scene: str, overrides: dict | None = None):
+    """:func:`sphwarp.config.load_scene`, imported on use (it loads the builders and NumPy): the
+    commands that need no scene start without them."""
+    from sphwarp.config import load_scene
+
+    return load_scene(scene, overrides)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -87,8 +95,32 @@ def _view_options(sp) -> None:
     )
 
 
+class _Version(argparse.Action):
+    """``--version``: sphwarp's, Warp's and Python's versions (from the metadata: Warp is not loaded)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from importlib.metadata import PackageNotFoundError, version
+
+        from sphwarp.version import __version__
+
+        try:
+            warp = version("warp-lang")
+        except PackageNotFoundError:
+            warp = "not installed"
+        print(f"sphwarp {__version__} (warp-lang {warp}, Python {sys.version.split()[0]})")
+        parser.exit()
+
+
+def _noise_flags(p, default) -> None:
+    """-v / -q, on the command and (default SUPPRESS: not overriding it) on every subcommand."""
+    p.add_argument("-v", "--verbose", action="store_true", default=default, help="show Warp's own messages")
+    p.add_argument("-q", "--quiet", action="store_true", default=default, help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="sphwarp", description="SPH without a tensile instability (Monaghan 2000) on Warp.")
+    p.add_argument("--version", action=_Version, nargs=0, help="print the versions and exit")
+    _noise_flags(p, False)
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     def common(sp):
@@ -117,9 +149,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--restart", metavar="FILE", help="continue from a checkpoint (scene and config from it)")
     r.add_argument("--unsafe-dt", action="store_true", help="allow a dt above the stable bound")
     r.add_argument("--view", action="store_true", help="watch and steer the run in a browser (viser)")
+    r.add_argument("--print-config", action="store_true", help="print the resolved scene as TOML and exit")
+    r.add_argument("--dry-run", action="store_true", help="check everything, print what would run, exit")
     _view_options(r)
 
     sub.add_parser("scenes", help="list the built-in scenes")
+    k = sub.add_parser("keys", help="the scene keys: default, type, range, unit, doc (of SCENE if given)")
+    k.add_argument("scene", nargs="?", help="built-in scene name or a .toml file: its values and own keys")
+    k.add_argument("--json", action="store_true", help="print one JSON object")
 
     v = sub.add_parser("view", help="live browser viewer of a scene, or replay of a .h5 run file")
     v.add_argument("scene", help="built-in scene name, a .toml file, or a .h5 run file to replay")
@@ -231,11 +268,15 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--quick", action="store_true", help="coarse grids (a few minutes on 2 cores)")
 
     dispersion_cli.add_parser(sub)
+    for sp in sub.choices.values():
+        _noise_flags(sp, argparse.SUPPRESS)
     return p
 
 
 def _overrides(items: list[str]) -> dict:
     """The --set KEY=VALUE pairs: a key given twice, or `units` (fixed by the scene), is an error."""
+    from sphwarp.config import parse_override
+
     out = {}
     for item in items:
         k, v = parse_override(item)
@@ -251,12 +292,22 @@ def _check_device(device: str | None) -> None:
     if device and device.startswith("cuda"):
         import warp as wp
 
-        wp.init()
+        from sphwarp.core import quiet
+
+        quiet.init()
         if not wp.is_cuda_available() or int(device[5:]) >= wp.get_cuda_device_count():
             raise UsageError(f"--device {device}: no such CUDA device on this machine (use cpu)")
 
 
+def cmd_keys(args) -> int:
+    from sphwarp.ui.keys import cmd_keys
+
+    return cmd_keys(args)
+
+
 def cmd_scenes(_args) -> int:
+    from sphwarp.config import builtin_scenes
+
     for name, title in builtin_scenes().items():
         print(f"{name:15s} {title}")
     return 0
@@ -359,7 +410,7 @@ class _Restart:
         return False
 
 
-def _run_setup(args, stack):
+def _run_setup(args, stack, plan: bool = False):
     """Validate every option of `run`, claim its output files (:func:`_claim_outputs`) and build
     the simulation, before anything but the lock files is written.  Returns (sim, out, ckpt,
     the run file's locks)."""
@@ -393,6 +444,8 @@ def _run_setup(args, stack):
         if out and ckpt.resolve() == out.resolve():
             raise UsageError("--checkpoint must differ from --out")
     _check_device(args.device)
+    if plan:  # --print-config, --dry-run: everything checked, nothing claimed or built
+        return config, out, ckpt
     out_locks, _ = _claim_outputs(out, ckpt, args.force, stack)
     try:
         sim = Simulation(config, device=args.device)
@@ -418,9 +471,12 @@ def cmd_run(args) -> int:
     """`run`: SIGINT and SIGTERM stop it between steps (:class:`~sphwarp.ui.progress.StopSignals`)
     with the frames so far and a checkpoint of the last whole step (exit 130); a blow-up exits 3, any
     other failure 1 with one line ``sphwarp: error: ...``; the file's ``status`` says which."""
+    from contextlib import ExitStack
+
+    if args.print_config or args.dry_run:
+        return _run_plan(args)
     if args.view:
         return _run_view(args)
-    from contextlib import ExitStack
 
     from sphwarp.ui.progress import StopSignals
 
@@ -430,6 +486,25 @@ def cmd_run(args) -> int:
             raise KeyboardInterrupt
         stop.immediate = False
         return _run_steps(args, sim, out, ckpt, out_locks, stop)
+
+
+def _run_plan(args) -> int:
+    """`run --print-config` (the resolved scene as TOML) or `--dry-run` (what would run): exit 0."""
+    from contextlib import ExitStack
+
+    from sphwarp.resources import check_memory
+    from sphwarp.simulation import default_device
+    from sphwarp.ui.keys import dry_run, to_toml
+
+    with ExitStack() as stack:
+        config, out, ckpt = _run_setup(args, stack, plan=True)
+    if args.print_config:
+        print(to_toml(config), end="")
+        return 0
+    device = args.device or default_device()
+    check_memory(config, device)
+    print(dry_run(args, config, device, out, ckpt))
+    return 0
 
 
 class _WriteError(Exception):
@@ -876,6 +951,7 @@ def cmd_dispersion(args) -> int:
 COMMANDS = {
     "run": cmd_run,
     "scenes": cmd_scenes,
+    "keys": cmd_keys,
     "check": cmd_check,
     "bench": cmd_bench,
     "dispersion": cmd_dispersion,
@@ -885,12 +961,28 @@ COMMANDS = {
 }
 
 
-def main(argv: list[str] | None = None) -> int:
+# Commands that run Warp: it is imported (and started, quietly) before they run; the others
+# (scenes, keys, render, dispersion, --help, --version) start without it.
+_WARP_COMMANDS = ("run", "view", "check", "bench", "stress")
+
+
+def _start_warp(verbose: bool) -> None:
+    import warp as wp
+
+    from sphwarp.core import quiet
+
+    wp.config.log_level = wp.LOG_INFO if verbose else wp.LOG_WARNING
+    quiet.init(verbose)
+
+
+def main(argv: list[str] | None = None, ready=None) -> int:
+    """The command line; ``ready()`` is called once the imports are done (sphwarp/__main__.py)."""
     try:
         args = build_parser().parse_args(argv)
-        import warp as wp
-
-        wp.config.log_level = wp.LOG_WARNING
+        if args.command in _WARP_COMMANDS:
+            _start_warp(args.verbose)
+        if ready is not None:
+            ready()
         return COMMANDS[args.command](args)
     except (UsageError, ConfigError) as e:
         print(f"sphwarp: error: {e}", file=sys.stderr)
@@ -898,6 +990,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("sphwarp: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `sphwarp keys | head`: the reader left; no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":
