@@ -288,6 +288,17 @@ def _overrides(items: list[str]) -> dict:
     return out
 
 
+def _say(args):
+    """``print`` for a command's text: to stderr with --json, so that stdout is only the JSON."""
+    out = sys.stderr if getattr(args, "json", False) else sys.stdout
+    return lambda *a, **k: print(*a, file=out, **k)
+
+
+def _bar(args) -> bool | None:
+    """The progress bar: off with -q, else on a terminal only."""
+    return False if args.quiet else None
+
+
 def _check_device(device: str | None) -> None:
     if device and device.startswith("cuda"):
         import warp as wp
@@ -521,7 +532,7 @@ def _run_steps(args, sim, out, ckpt, out_locks, stop) -> int:
         writer = HDF5Writer(out, sim, force=args.force, locks=out_locks) if out else None
     except OSError as e:
         raise UsageError(one_line(e)) from None
-    bar = Progress(f"{config.scene} ({sim.n} particles, {sim.device})")
+    bar = Progress(f"{config.scene} ({sim.n} particles, {sim.device})", enabled=_bar(args))
     start = f" from t = {sim.t:.6g} (step {sim.step_count})" if args.restart else ""
     print(
         f"sphwarp run {config.scene}: {sim.n} particles, dim {sim.dim}, device {sim.device}, "
@@ -737,7 +748,7 @@ def cmd_render(args) -> int:
         raise UsageError(f"--out {args.out!r} is the run file being rendered")
     if args.range and not args.range[1] > args.range[0]:
         raise UsageError("--range MIN MAX needs MAX > MIN")
-    bar = Progress(f"render {src.name} -> {out.name}")
+    bar = Progress(f"render {src.name} -> {out.name}", enabled=_bar(args))
     try:
         path = render_file(
             src, out, field=args.field, fps=args.fps, size=args.size, vrange=args.range, progress=bar
@@ -762,7 +773,7 @@ def cmd_check(args) -> int:
     eps_list = [overrides["eps"]] if "eps" in overrides else [0.0, 0.2]
     results = []
     for eps in eps_list:
-        bar = Progress(f"check {args.case} eps={eps:g}")
+        bar = Progress(f"check {args.case} eps={eps:g}", enabled=_bar(args))
         results.append(run({**overrides, "eps": eps}, device=args.device, progress=bar))
         bar.close()
     if args.case in COMPARE:
@@ -785,7 +796,7 @@ def cmd_bench(args) -> int:
             cases=args.case or ("expansion", "drop", "onset"),
             device=args.device,
             quick=args.quick,
-            log=lambda m: print(m, flush=True),
+            log=lambda m: _say(args)(m, flush=True),
         )
         if args.json:
             print(json.dumps(res, default=float))
@@ -810,7 +821,7 @@ def _bench_scenes_cmd(args) -> int:
         scenes, device, args.seconds, log=lambda m: print(m, file=sys.stderr, flush=True)
     )
     info["loadavg_end"] = list(os.getloadavg())
-    print(bench_scenes.table(rows), flush=True)
+    _say(args)(bench_scenes.table(rows), flush=True)
     if args.csv:
         output.write_csv(rows, Path(args.csv))
     if args.json:
@@ -847,6 +858,8 @@ def _bench_speed(args) -> int:
     from sphwarp.experiments import bench, output
     from sphwarp.simulation import default_device
 
+    say = _say(args)
+
     if args.csv is not None:
         writable_file(args.csv, "--csv")
     if args.plot is not None:
@@ -862,14 +875,14 @@ def _bench_speed(args) -> int:
     cases = args.cases or bench.DEFAULT_CASES
     _check_bench_sizes(args, cases, device)
     info = bench.run_info(device)
-    print(
+    say(
         f"device {info['device']} ({info['device_name']}), warp {info['warp_version']}, "
         f"{info['cpu_threads']} CPU threads, commit {info['git_commit']}, "
         f"load average {' '.join(f'{x:.2f}' for x in info['loadavg'])}",
         flush=True,
     )
     rows = []
-    print(
+    say(
         f"{'case':>6} {'N':>9} {'device':>7} {'ms/rhs':>10} {'ms/step':>10} {'ns/particle-step':>17} "
         f"{'nbrs<2h':>8} {'interior':>8} list"
     )
@@ -878,7 +891,7 @@ def _bench_speed(args) -> int:
             r = bench.bench_size(n, device, case=case)
             rows.append(r)
             kind = "half" if r.get("list_half") else "full"
-            print(
+            say(
                 f"{case:>6} {r['n']:>9} {r['device']:>7} {r['ms_per_rhs']:>10.3f} {r['ms_per_step']:>10.3f} "
                 f"{r['ns_per_particle_step']:>17.1f} {output.cell(r.get('neighbours_2h_mean'), '8.2f'):>8} "
                 f"{output.cell(r.get('neighbours_2h_interior'), '8.2f'):>8} {kind}",
@@ -891,21 +904,21 @@ def _bench_speed(args) -> int:
             mine = [r for r in rows if r["case"] == "disk" and r["n_requested"] == args.baseline_n]
             row = mine[0] if mine else bench.bench_size(args.baseline_n, device, case="disk")
             base = bench.baseline_ratio(base, row)
-            print(
+            say(
                 f"NumPy + cKDTree baseline, disk N = {base['n']}: {base['ns_per_particle_step']:.0f} "
                 f"ns/particle-step, sphwarp {row['ns_per_particle_step']:.1f} on {row['device']}: "
                 f"ratio {base['ratio']:.1f}",
                 flush=True,
             )
         else:
-            print(f"NumPy + cKDTree baseline skipped: {base['skipped']}", flush=True)
+            say(f"NumPy + cKDTree baseline skipped: {base['skipped']}", flush=True)
         result["baseline"] = base
     if not args.no_startup:
         result["startup"] = []
         for case in cases:
             st = bench.startup_times(device, case)
             result["startup"].append(st)
-            print(
+            say(
                 f"start-up to first step, {case} ({st['n']} particles): cold kernel cache "
                 f"{st['cold_start_s']:.2f} s ({st['cold_binaries_compiled']} module binaries compiled, "
                 f"{st['cold_modules_loaded']} modules loaded), warm {st['warm_start_s']:.2f} s "
@@ -914,13 +927,13 @@ def _bench_speed(args) -> int:
             )
     result["targets"] = bench.check_targets(rows)
     for t in result["targets"]:
-        print(f"target {t['target']}: {t['measured']:.3f} {'met' if t['met'] else 'NOT met'}")
+        say(f"target {t['target']}: {t['measured']:.3f} {'met' if t['met'] else 'NOT met'}")
     info["loadavg_end"] = list(os.getloadavg())
     if args.csv:
         output.write_csv(rows, Path(args.csv))
     if args.plot:
         bench.plot_scaling([result, *earlier], args.plot)
-        print(f"wrote {args.plot}")
+        say(f"wrote {args.plot}")
     if args.json:
         print(json.dumps(result))
     return 0
