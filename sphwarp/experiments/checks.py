@@ -127,11 +127,21 @@ RINGS_METRICS = metric_table(
 )
 
 
+# Relative errors whose references are given in percent: the table shows them in percent too
+# (the JSON keeps every metric as computed, these as fractions).
+PERCENT = {"verr80", "verr90", "rho_err_max", "d_bottom_t0.28", "d_surface_med_t0.28", "d_surface_max_t0.28"}
+
+
+def _cell(key: str, v) -> str:
+    return f"{100 * v:.3g}%" if key in PERCENT and isinstance(v, float) else cell(v)
+
+
 def format_table(results: list[dict], rows_spec: list[tuple]) -> str:
-    """A plain-text table: one row per metric, one column per run."""
+    """A plain-text table: one row per metric, one column per run; the :data:`PERCENT` metrics
+    in percent, like their references."""
     head = ["metric"] + [f"eps={r['eps']:g}" for r in results] + ["reference"]
     return text_table(
-        [head] + [[desc, *(cell(r.get(key)) for r in results), ref] for key, desc, ref in rows_spec]
+        [head] + [[desc, *(_cell(key, r.get(key)) for r in results), ref] for key, desc, ref in rows_spec]
     )
 
 
