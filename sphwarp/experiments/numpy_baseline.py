@@ -16,15 +16,23 @@ import time
 
 import numpy as np
 
-SCIPY_MISSING = "the NumPy + cKDTree baseline needs scipy (not a dependency of sphwarp): pip install scipy"
+SCIPY_MISSING = (
+    "the NumPy + cKDTree baseline needs scipy (not a dependency of sphwarp; in the dev extra): "
+    "pip install scipy"
+)
 
 
 def kdtree():
-    """scipy's cKDTree, imported only here; ImportError with the install hint without scipy."""
+    """scipy's cKDTree, imported only here; ImportError with the install hint where scipy is
+    missing, and with the import's own error where scipy is there but does not import."""
     try:
         from scipy.spatial import cKDTree
-    except ImportError:
+    except ModuleNotFoundError as e:
+        if e.name != "scipy":
+            raise ImportError(f"scipy is installed but does not import: {e}") from None
         raise ImportError(SCIPY_MISSING) from None
+    except ImportError as e:
+        raise ImportError(f"scipy is installed but does not import: {e}") from None
     return cKDTree
 
 
