@@ -36,7 +36,7 @@ def test_bench_speed_json(capsys, tmp_path):
     except ImportError:
         plot = None
     assert main(argv) == 0
-    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    res = json.loads(capsys.readouterr().out)  # stdout is only the JSON (the table: stderr)
     info = res["info"]
     assert info["device"] == "cpu" and info["warp_version"] and info["cpu_threads"] >= 1
     assert len(info["loadavg"]) == 3
