@@ -514,7 +514,13 @@ def _run_plan(args) -> int:
         return 0
     device = args.device or default_device()
     check_memory(config, device)
-    print(dry_run(args, config, device, out, ckpt))
+    from sphwarp.scenes import build
+
+    try:
+        n = build(config).n  # the builder's own checks (NumPy only, no device memory)
+    except (MemoryError, ValueError) as e:
+        raise UsageError(f"cannot set up {config.scene}: {e}") from None
+    print(dry_run(args, config, device, n, out, ckpt))
     return 0
 
 

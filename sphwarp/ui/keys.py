@@ -105,7 +105,7 @@ def to_toml(config: Config) -> str:
     return "\n".join(lines) + "\n"
 
 
-def dry_run(args, config: Config, device: str, out, ckpt) -> str:
+def dry_run(args, config: Config, device: str, n: int, out, ckpt) -> str:
     """What `run` would do, with the memory estimate (already checked against what is free)."""
     from sphwarp.resources import available_memory, estimate
 
@@ -114,7 +114,7 @@ def dry_run(args, config: Config, device: str, out, ckpt) -> str:
     until = f"{args.steps} steps" if args.steps else f"t = {args.t_end or config.t_end:g}"
     step = f"dt = {config.dt:g}" if config.dt is not None else f"cfl = {config.cfl:g}"
     lines = [
-        f"would run {config.scene} (builder {config.builder}, dim {config.dim}): {e['n']} particles, "
+        f"would run {config.scene} (builder {config.builder}, dim {config.dim}): {n} particles, "
         f"device {device}, integrator {config.integrator}, eps {config.eps:g}, {step}, until {until}",
         f"memory: about {e['host'] / 2**20:.0f} MiB on the host"
         + (f" + {e['device'] / 2**20:.0f} MiB on {device}" if device != "cpu" else "")
