@@ -67,8 +67,10 @@ class Progress:
             width = min(30, room)
             bar = "#" * int(width * min(max(fraction, 0.0), 1.0))
             text = f"{self.label} [{bar:<{width}}]{tail}"
-        else:
-            text = f"{self.label}{tail}"
+        else:  # narrow: no bar, and the label shortened before the numbers
+            room = columns - 1 - len(tail)
+            label = self.label if len(self.label) <= room else self.label[: max(room - 3, 0)] + "..."
+            text = f"{label}{tail}"
         return text[: columns - 1]
 
     def __call__(self, sim, fraction: float) -> None:
