@@ -27,11 +27,11 @@ def kdtree():
     missing, and with the import's own error where scipy is there but does not import."""
     try:
         from scipy.spatial import cKDTree
-    except ModuleNotFoundError as e:
-        if e.name != "scipy":
-            raise ImportError(f"scipy is installed but does not import: {e}") from None
-        raise ImportError(SCIPY_MISSING) from None
     except ImportError as e:
+        import importlib.util
+
+        if importlib.util.find_spec("scipy") is None:
+            raise ImportError(SCIPY_MISSING) from None
         raise ImportError(f"scipy is installed but does not import: {e}") from None
     return cKDTree
 
