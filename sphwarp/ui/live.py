@@ -460,6 +460,9 @@ class _LiveDisplay(Display):
 
     def run(self) -> None:
         from sphwarp.analysis.metrics import clumping
+        from sphwarp.core import quiet
+
+        quiet.init()  # f05 runs on Warp's CPU: without the missing-CUDA warning a second time
 
         asked, shown, error = False, None, None
         while True:
