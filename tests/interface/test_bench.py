@@ -125,8 +125,9 @@ def test_bench_scenes_json(capsys, tmp_path):
     table = tmp_path / "scenes.csv"
     argv = ["bench", "scenes", "--device", "cpu", "--json", "--seconds", "0.2", "--csv", str(table)]
     assert main([*argv, "--scenes", ",".join(scenes)]) == 0
-    out = capsys.readouterr().out.strip().splitlines()
-    res = json.loads(out[-1])
+    captured = capsys.readouterr()
+    res = json.loads(captured.out)  # stdout is only the JSON
+    err = captured.err.splitlines()
     assert res["info"]["device"] == "cpu" and res["seconds_per_scene"] == 0.2
     rows = res["rows"]
     assert [r["scene"] for r in rows] == list(scenes)
@@ -136,7 +137,7 @@ def test_bench_scenes_json(capsys, tmp_path):
         assert _positive(r["ms_per_step"]) and _positive(r["ns_per_particle_step"]), r
         assert math.isclose(r["ns_per_particle_step"], 1e6 * r["ms_per_step"] / r["n"], rel_tol=1e-9)
     assert r["dim"] == 3 and rows[1]["dim"] == 1
-    assert any(line.startswith("sphere") for line in out[:-1])  # the table, before the JSON
+    assert any(line.startswith("sphere") for line in err)  # the table, on stderr
     with open(table) as f:
         assert [line["scene"] for line in csv.DictReader(f)] == list(scenes)
 
