@@ -38,10 +38,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-HESSIANS = ("directional", "laplacian")
-R_MODELS = ("constant", "perturbed")
-BRANCHES = ("longitudinal", "transverse")
-EOS_KINDS = ("tait", "linear")
+from sphwarp.analysis.choices import BRANCHES, EOS_KINDS, HESSIANS, R_MODELS  # noqa: F401  (here too)
 
 
 @dataclass(frozen=True)

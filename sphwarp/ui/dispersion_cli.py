@@ -14,7 +14,7 @@ import argparse
 import json
 import math
 
-from sphwarp.analysis import dispersion as disp
+from sphwarp.analysis import choices
 from sphwarp.ui.argtypes import UsageError, number, writable_file
 
 # Bounds well beyond any lattice of interest, so that a value like 1e308 or 1e-300 is refused
@@ -34,6 +34,13 @@ def _describe(p, branch: str) -> dict:
     return {**{k: getattr(p, k) for k in keys}, "branch": branch}
 
 
+def _disp():
+    """:mod:`sphwarp.analysis.dispersion`, imported on use (NumPy): `sphwarp --help` starts without it."""
+    from sphwarp.analysis import dispersion
+
+    return dispersion
+
+
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add `dispersion` with its `curve` and `critical` subcommands to the `sphwarp` parser."""
     d = subparsers.add_parser("dispersion", help="dispersion relation of the lattice (paper section 3)")
@@ -46,12 +53,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         if eps:
             sp.add_argument("--eps", type=_eps, default=0.2, help="artificial pressure eps")
         sp.add_argument("--gamma", type=_gamma, default=7.0, help="Tait exponent (default 7)")
-        sp.add_argument("--eos", choices=disp.EOS_KINDS, default="tait")
+        sp.add_argument("--eos", choices=choices.EOS_KINDS, default="tait")
         sp.add_argument("--angle", type=_angle, default=0.0, help="direction, degrees from x (default 0)")
         sp.add_argument("--dim", type=int, choices=(1, 2), default=2, help="2: square lattice, 1: chain")
-        sp.add_argument("--hessian", choices=disp.HESSIANS, default="directional")
-        sp.add_argument("--r-model", choices=disp.R_MODELS, default="constant")
-        sp.add_argument("--branch", choices=disp.BRANCHES, default="longitudinal")
+        sp.add_argument("--hessian", choices=choices.HESSIANS, default="directional")
+        sp.add_argument("--r-model", choices=choices.R_MODELS, default="constant")
+        sp.add_argument("--branch", choices=choices.BRANCHES, default="longitudinal")
         sp.add_argument(
             "--kmax", default="pi", help="pi (k in (0, pi/dp]), zone (Brillouin-zone edge) or a number"
         )
@@ -81,7 +88,7 @@ def _lattice(args, eps: float):
     if args.dim == 1 and args.angle != 0.0:
         raise UsageError("--angle: a 1D chain has only the x direction (omit --angle or use 0)")
     try:
-        p = disp.Lattice(
+        p = _disp().Lattice(
             rho=args.rho,
             h=args.h,
             n=args.n,
@@ -121,9 +128,9 @@ def _curve(args) -> int:
     p, kmax = _lattice(args, args.eps)
     _check_output(args.csv, ".csv", "--csv")
     _check_output(args.png, ".png", "--png")
-    k = disp.k_grid(p, kmax, args.points)
-    om2 = disp.omega2(p, k, args.branch)
-    ratio = disp.omega_over_cs(om2, p)
+    k = _disp().k_grid(p, kmax, args.points)
+    om2 = _disp().omega2(p, k, args.branch)
+    ratio = _disp().omega_over_cs(om2, p)
     unstable = k[om2 < 0]
     if args.csv:
         np.savetxt(
@@ -184,7 +191,7 @@ def _title(p, branch: str) -> str:
 
 def _critical(args) -> int:
     p, kmax = _lattice(args, 0.0)
-    res = disp.critical_eps(p, branch=args.branch, kmax=kmax)
+    res = _disp().critical_eps(p, branch=args.branch, kmax=kmax)
     out = {
         **_describe(p, args.branch),
         "pressure": p.pressure,
