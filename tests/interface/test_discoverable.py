@@ -137,6 +137,8 @@ def test_light_commands_do_not_import_warp(argv):
         "try:\n    entry()\nexcept SystemExit:\n    pass\n"
         "sys.stdout.flush()\nassert 'warp' not in sys.modules, 'warp imported'\n"
     )
+    if argv[0] not in ("scenes", "keys"):  # those read the builders' declarations, beside NumPy
+        code += "assert 'numpy' not in sys.modules, 'numpy imported'\n"
     r = _sphwarp(code=code)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip()
