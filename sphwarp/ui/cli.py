@@ -296,7 +296,7 @@ def _say(args):
 
 def _bar(args) -> bool | None:
     """The progress bar: off with -q, else on a terminal only."""
-    return False if args.quiet else None
+    return False if getattr(args, "quiet", False) else None
 
 
 def _check_device(device: str | None) -> None:
