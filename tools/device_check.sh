@@ -5,7 +5,7 @@
 #     SPHWARP_WARP_DIR=/path/to/staged/site tools/device_check.sh PART...
 #
 # Parts (each fits one 10-minute command on a fresh machine, kernels compiled included):
-#   blocks   captured blocks vs plain steps for every built-in scene (tools/gpu_blocks.py: same
+#   blocks   captured blocks vs plain steps for every built-in scene or SCENES (tools/gpu_blocks.py: same
 #            bits? ms per step of each), and rings_pysph to t = 2e-4 s (20,000 steps)
 #   parity   GPU vs CPU state after 200 steps (CPU references: REFS, default .gpu/refs, made by
 #            `tools/device_parity.py run --device cpu`), restart bit-for-bit on the GPU
@@ -27,7 +27,8 @@ old() {  # old ARGS...: python3 ARGS with the tree in $before instead of this on
 for p in "$@"; do
     case $p in
         blocks)
-            python3 tools/gpu_blocks.py --device cuda:0 --steps 800 --t-end-scene rings_pysph:2e-4 \
+            # shellcheck disable=SC2086  # SCENES: e.g. "--scenes disk,rings" (default: every scene)
+            python3 tools/gpu_blocks.py --device cuda:0 --steps 800 ${SCENES:-} --t-end-scene rings_pysph:2e-4 \
                 --viewer-scene disk --viewer-scene box_tank 2>&1 \
                 | grep -v "^Warp CUDA warning" | tee "$out/blocks.txt" ;;
         parity)
