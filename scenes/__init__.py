@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from sphwarp.scenes import ball, box_tank, elliptical_drop, expansion_1d, lattice, rings
+from sphwarp.scenes import ball, box_tank, elliptical_drop, expansion_1d, lattice, rings, shapes, user
 
 from sphwarp.core.particles import Particles
 from sphwarp.schema import Builder
@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 
 BUILDERS: dict[str, Builder] = {
     b.name: b
-    for module in (expansion_1d, ball, lattice, elliptical_drop, rings, box_tank)
+    for module in (expansion_1d, ball, lattice, elliptical_drop, rings, box_tank, shapes, user)
     for b in module.BUILDERS
 }
 

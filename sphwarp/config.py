@@ -89,10 +89,27 @@ def _read_scene(scene: str) -> tuple[str, dict]:
             raise ConfigError(f"cannot read scene file {scene!r}: {e}") from None
         # the name is a label (in the run file's attributes, which are UTF-8): a file name that
         # is not valid UTF-8 keeps its readable part
-        return os.fsencode(path.stem).decode("utf-8", "replace"), _parse_toml(text, scene)
+        data = _anchor_paths(_parse_toml(text, scene), path.resolve().parent)
+        return os.fsencode(path.stem).decode("utf-8", "replace"), data
     hint = difflib.get_close_matches(scene, list(names), n=1)
     more = f"; did you mean {hint[0]!r}?" if hint else ""
     raise ConfigError(f"unknown scene {scene!r}: use a built-in ({', '.join(names)}) or a .toml path{more}")
+
+
+def _anchor_paths(data: dict, directory: Path) -> dict:
+    """A scene file's relative ``path`` keys (the file builder's, its regions' STL files) made
+    relative to the scene file's folder, not the working directory."""
+
+    def anchor(table: dict) -> None:
+        p = table.get("path")
+        if isinstance(p, str) and p and not Path(p).is_absolute():
+            table["path"] = str(directory / p)
+
+    anchor(data)
+    for table in data.get("region", []) if isinstance(data.get("region"), list) else []:
+        if isinstance(table, dict):
+            anchor(table)
+    return data
 
 
 def _parse_toml(text: str, where: str) -> dict:
@@ -134,6 +151,9 @@ def resolve(scene: str, base: dict, overrides: dict, units: str | None = None) -
         raise ConfigError(f"builder = {builder!r}: expected one of {', '.join(BUILDERS)}")
     spec = BUILDERS[builder]
     dim = spec.dim
+    if not dim:  # the scene's choice: its dim key
+        dim_key = spec.keys["dim"]
+        dim = check_value("dim", dim_key, overrides.get("dim", base.get("dim", dim_key.default)), 0)
     allowed = {**COMMON_KEYS, **spec.keys}
     meta = {"builder", "units"}
     for layer in (base, overrides):
@@ -183,3 +203,35 @@ def load_scene(scene: str, overrides: dict | None = None) -> Config:
     if "builder" not in base:
         raise ConfigError(f"scene {scene!r} has no 'builder' key (one of {', '.join(BUILDERS)})")
     return resolve(name, base, dict(overrides or {}))
+
+
+def particles_config(
+    dim: int, n: int, config: dict | str | tuple | None = None, dp: float | None = None
+) -> Config:
+    """The config of ``Simulation.from_particles``: builder ``particles`` of ``dim`` and ``n``, with
+    the common keys from ``config``: a dict of the same keys as ``--set``, a scene name or TOML
+    path (its builder's own keys dropped), or (scene, overrides).  ``dp`` is the spacing to use
+    where the keys give none; cfl = 0.25 where they give neither dt nor cfl."""
+    scene, base, overrides = "particles", {}, {}
+    if isinstance(config, tuple) and len(config) == 2 and isinstance(config[0], str):
+        config, overrides = config
+    if isinstance(config, str):
+        scene, table = _read_scene(config)
+        base = {k: v for k, v in table.items() if k in COMMON_KEYS or k == "units"}
+    elif isinstance(config, dict):
+        overrides = config
+    elif config is not None:
+        raise ConfigError(
+            f"config = {config!r}: expected a dict of keys, a scene name or path, or (scene, dict)"
+        )
+    if not isinstance(overrides, dict):
+        raise ConfigError(f"overrides = {overrides!r}: expected a dict of keys")
+    if "builder" in overrides or "dim" in overrides:
+        raise ConfigError("from_particles sets builder and dim itself (from x): leave them out")
+    base = {**base, "builder": "particles", "dim": dim, "n": n}
+    if "dp" not in base and "dp" not in overrides and dp is not None:
+        base["dp"] = dp
+    given = {**base, **overrides}
+    if given.get("dt") is None and given.get("cfl") is None:
+        base["cfl"] = 0.25
+    return resolve(scene, base, dict(overrides))

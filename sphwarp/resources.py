@@ -25,6 +25,7 @@ import os
 import resource
 from typing import TYPE_CHECKING
 
+from sphwarp.scenes import BUILDERS
 from sphwarp.schema import ConfigError
 
 if TYPE_CHECKING:
@@ -52,6 +53,9 @@ def _count(x: float) -> int | float:
 def particle_count(c: Config) -> tuple[int, int]:
     """(N, lattice points the builder lays out on the host) for a validated config, in closed form."""
     b, dp, d = c.builder, c.dp, c.dim
+    count = BUILDERS[b].count if b in BUILDERS else None
+    if count is not None:
+        return count(c)
     if b in ("disk", "sphere", "elliptical_drop"):
         cells = float(_cells(2.0 * c.radius, dp))
         ball = math.pi / 4 if d == 2 else math.pi / 6

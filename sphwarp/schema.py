@@ -22,7 +22,7 @@ class ConfigError(ValueError):
 class Key:
     """One scene key: its type, default, one-line doc, range and unit."""
 
-    kind: str  # "float", "int", "bool", "str", "vector"
+    kind: str  # "float", "int", "bool", "str", "vector", "tables" (a TOML array of tables)
     default: Any
     doc: str
     lo: float | None = None  # bound (inclusive unless strict)
@@ -96,14 +96,18 @@ COMMON_KEYS: dict[str, Key] = {
 class Builder:
     """A scene builder: its name (a scene file's ``builder``), dimension, own keys beside the
     common ones, the function that makes its particles from a validated config, and an optional
-    check of the resolved parameters (raising :class:`ConfigError`)."""
+    check of the resolved parameters (raising :class:`ConfigError`).  A builder whose dimension
+    is the scene's choice (``dim = 0``) declares a ``dim`` key."""
 
     name: str
-    dim: int
+    dim: int  # 0: the scene's ``dim`` key (one of the builder's keys) fixes it
     keys: dict[str, Key]
     build: Callable[[Any], Any]
     check: Callable[[dict], None] | None = None
     doc: str = ""
+    # (N, lattice points laid out on the host) from a validated config, for the memory check
+    # before the builder runs (sphwarp.resources); None: resources knows the builder's closed form
+    count: Callable[[Any], tuple[int, int]] | None = None
 
 
 def check_value(key: str, spec: Key, value: Any, dim: int) -> Any:
@@ -124,6 +128,10 @@ def check_value(key: str, spec: Key, value: Any, dim: int) -> Any:
         if not isinstance(value, list) or len(value) != dim:
             raise ConfigError(f"{key} = {value!r}: expected {accepted}")
         return [number(key, v, "float", accepted) for v in value]
+    if spec.kind == "tables":  # the builder checks each table's own keys
+        if not isinstance(value, list) or not all(isinstance(t, dict) for t in value):
+            raise ConfigError(f"{key}: expected {accepted}")
+        return [dict(t) for t in value]
     x = number(key, value, spec.kind, accepted)
     if spec.choices and x not in spec.choices:
         raise ConfigError(f"{key} = {value!r}: expected {accepted}")
@@ -161,6 +169,8 @@ def describe(spec: Key, dim: int) -> str:
         return "one of " + ", ".join(spec.choices) if spec.choices else "a string"
     if spec.kind == "vector":
         return f"a list of {dim} finite numbers"
+    if spec.kind == "tables":
+        return "an array of tables ([[name]] blocks in TOML)"
     if spec.choices:
         return "one of " + ", ".join(str(c) for c in spec.choices)
     what = "an integer" if spec.kind == "int" else "a finite number"

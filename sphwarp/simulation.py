@@ -17,7 +17,7 @@ import numpy as np
 import warp as wp
 
 import sphwarp.checkpoint as checkpoint
-from sphwarp.config import Config, load_scene
+from sphwarp.config import Config, ConfigError, load_scene, particles_config
 from sphwarp.core import integrators
 from sphwarp.core.clock import DT, Clock
 from sphwarp.core.evaluation import Physics, RightHandSide
@@ -34,12 +34,14 @@ from sphwarp.core.graphs import (
 )
 from sphwarp.core.health import HealthCheck, SimulationError
 from sphwarp.core.integrators import DeviceDt
+from sphwarp.core.particles import Particles
 from sphwarp.core.passes import Features
 from sphwarp.core.rigid import RigidBodies, update_body_maps
 from sphwarp.core.state import DeviceState
 from sphwarp.core.system import ParticleSystem
 from sphwarp.resources import check_memory
 from sphwarp.scenes import build
+from sphwarp.scenes.user import particles_from_arrays
 
 wp.set_module_options({"enable_backward": False})
 
@@ -86,14 +88,17 @@ class Simulation:
         block_dim: int = 256,
         threads: int | None = None,
         graphs: bool | None = None,
+        particles: Particles | None = None,
     ):
         self.config = config
+        if particles is not None and particles.dim != config.dim:
+            raise ConfigError(f"the particles are {particles.dim}D, the config dim = {config.dim}")
         check_memory(config, device)  # the host's share, before Warp starts or the builder runs
         self.device = wp.get_device(device or default_device())
         on_cpu = self.device.is_cpu
         check_memory(config, str(self.device), None if on_cpu else self.device.free_memory)
         self.dim = config.dim
-        self.initial = build(config)
+        self.initial = build(config) if particles is None else particles
         p = self.initial
         self.n = p.n
         self.state = DeviceState(
@@ -145,6 +150,46 @@ class Simulation:
     ) -> Simulation:
         """Build from a built-in scene name or a TOML path, with key overrides."""
         return cls(load_scene(scene, overrides), device=device, **options)
+
+    @classmethod
+    def from_particles(
+        cls,
+        x: np.ndarray,
+        v: np.ndarray | None = None,
+        rho: np.ndarray | None = None,
+        m: np.ndarray | None = None,
+        body: np.ndarray | None = None,
+        config: dict | str | tuple | None = None,
+        device: str | None = None,
+        **options,
+    ) -> Simulation:
+        """Your own particles: ``x`` (N, D) and optionally ``v`` (N, D), ``rho``, ``m``, ``body``
+        (N,) (defaults v = 0, rho = rho0, m = rho0 dp^D, body 0 = fluid; 1 = wall particles, or
+        in a solid scene the body ids).  ``config``: a dict of the same keys as ``--set``, a scene
+        name or TOML path (its physics keys; its geometry is replaced), or (scene, dict).  dp
+        defaults to (m / rho)^(1/D) where ``m`` is given; cfl to 0.25 where no time step is."""
+        xa = np.asarray(x, dtype=np.float64) if np.ndim(x) == 2 else np.asarray(x)
+        if xa.ndim != 2 or xa.shape[1] not in (1, 2, 3) or xa.shape[0] == 0:
+            raise ConfigError(f"x has shape {xa.shape}, expected (N, D) with N >= 1 and D in 1, 2, 3")
+        n, dim = xa.shape
+        try:
+            c = particles_config(dim, n, config)
+        except ConfigError as e:
+            if not str(e).startswith("dp is required"):
+                raise
+            if m is None:
+                raise ConfigError(
+                    "dp is required: give it in config (e.g. {'dp': 0.01}), or m (dp = (m / rho)^(1/D))"
+                ) from None
+            ref = particles_config(dim, n, config, dp=1.0).rho0 if rho is None else rho
+            volume = np.asarray(m, dtype=np.float64) / np.asarray(ref, dtype=np.float64)
+            if volume.shape not in ((n,), ()) or not np.all(np.isfinite(volume)) or not np.all(volume > 0):
+                raise ConfigError(f"from_particles: m / rho must be N = {n} finite numbers > 0") from None
+            c = particles_config(dim, n, config, dp=float(np.median(volume)) ** (1.0 / dim))
+        p = particles_from_arrays(
+            xa, v, rho, m, body, dim=dim, dp=c.dp, rho0=c.rho0, solid=c.solid, where="from_particles"
+        )
+        return cls(c, device=device, particles=p, **options)
 
     # -- what the right-hand side holds ------------------------------------------------------------
     @property
