@@ -11,10 +11,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from sphwarp.scenes import build
 
 from sphwarp import ConfigError, Simulation
 from sphwarp.config import load_scene, resolve
-from sphwarp.scenes import build
 
 ROOT = Path(__file__).resolve().parents[2]
 DP = 0.1
