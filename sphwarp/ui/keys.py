@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 
 from sphwarp.config import BUILDER_KEYS, Config, builtin_scenes, load_scene
@@ -81,6 +82,10 @@ def cmd_keys(args) -> int:
     return 0
 
 
+def _key(k: str) -> str:
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
+
+
 def toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -88,6 +93,8 @@ def toml_value(v) -> str:
         return json.dumps(v, ensure_ascii=False)  # a JSON string is a TOML basic string
     if isinstance(v, list):
         return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):  # an inline table (inside a region, say)
+        return "{" + ", ".join(f"{_key(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
     if isinstance(v, float):
         assert math.isfinite(v)
         return repr(v)  # shortest round trip: the same float back
@@ -101,7 +108,11 @@ def to_toml(config: Config) -> str:
         f"builder = {toml_value(config.builder)}",
         f"units = {toml_value(config.units)}",
     ]
-    lines += [f"{k} = {toml_value(v)}" for k, v in config.params.items() if v is not None]
+    tables = {k: v for k, v in config.params.items() if isinstance(v, list) and v and isinstance(v[0], dict)}
+    lines += [f"{k} = {toml_value(v)}" for k, v in config.params.items() if v is not None and k not in tables]
+    for k, v in tables.items():  # arrays of tables ([[region]] blocks) after the plain keys
+        for table in v:
+            lines += ["", f"[[{k}]]", *(f"{_key(a)} = {toml_value(x)}" for a, x in table.items())]
     return "\n".join(lines) + "\n"
 
 

@@ -66,7 +66,11 @@ def test_keys_of_a_scene(capsys):
 
 @pytest.mark.parametrize(
     "scene,sets",
-    [("disk", ["eps=0.1", "dp=0.02", "title=\"a 'quoted' \\\\ title\""]), ("box_tank", ["box_vy=-0.5"])],
+    [
+        ("disk", ["eps=0.1", "dp=0.02", "title=\"a 'quoted' \\\\ title\""]),
+        ("box_tank", ["box_vy=-0.5"]),
+        (str(ROOT / "examples" / "dam_break_2d.toml"), ["dp=0.04"]),  # shapes: [[region]] tables
+    ],
 )
 def test_print_config_runs_as_the_same_scene(scene, sets, capsys, tmp_path):
     argv = ["run", scene, "--print-config"]
