@@ -20,6 +20,9 @@ and the file is cut to the frames whose index was written, so it never ends in a
 While a writer (or a run's checkpoint) owns ``NAME`` it holds a lock on ``NAME.lock``
 (:class:`OutputLock`); a second run refuses before writing anything.  The attribute ``status``
 says how the run ended: complete, interrupted, blew_up or failed (``failure``: the cause).
+The XDMF companion ``NAME.xdmf`` (:func:`xdmf_text`) is rewritten atomically after every frame,
+naming the temporary file (which HDF5 writes without its own lock, so readers can open it) until
+the close, then ``NAME``: a running job opens in ParaView.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import secrets
 import stat
 import warnings
 from pathlib import Path
+from xml.sax.saxutils import escape
 
 import h5py
 import numpy as np
@@ -150,11 +154,12 @@ def _discard(tmp: Path | None) -> None:
             pass
 
 
-def _h5_create(tmp: Path, fd: int) -> h5py.File:
+def _h5_create(tmp: Path, fd: int, locking: bool = True) -> h5py.File:
     """Open the exclusively created ``tmp`` (descriptor ``fd``) as a new HDF5 file, checking that
-    HDF5 opened that very file (not one put at its name since)."""
+    HDF5 opened that very file (not one put at its name since).  ``locking=False``: without
+    HDF5's own file lock, so that readers (ParaView) can open the file while it is written."""
     try:
-        f = h5py.File(tmp, "w")
+        f = h5py.File(tmp, "w", locking=locking)
         mine, theirs = os.fstat(fd), os.fstat(f.id.get_vfd_handle())
         if (mine.st_dev, mine.st_ino) != (theirs.st_dev, theirs.st_ino):
             f.close()
@@ -215,7 +220,8 @@ class HDF5Writer:
             if not locks:
                 self.locks = claim_run_file(self.path, force)
             self.part, fd = exclusive_temp(self.path)
-            self.f = _h5_create(self.part, fd)
+            # our OutputLock keeps other writers out; HDF5's lock would keep readers out too
+            self.f = _h5_create(self.part, fd, locking=False)
             self._create(sim)
         except BaseException:
             if getattr(self, "f", None) is not None and self.f.id.valid:
@@ -291,6 +297,8 @@ class HDF5Writer:
         self.f.flush()
         self.frames = k + 1
         self.last_step = sim.step_count
+        # the running job opens in ParaView: the .xdmf names the temporary file until close
+        _replace_text(self.path.with_suffix(".xdmf"), xdmf_text(self.f, self.part.name))
 
     def close(
         self,
@@ -410,71 +418,94 @@ def read_run(path: str | os.PathLike) -> dict:
     return out
 
 
-def write_xdmf(path: str | os.PathLike) -> Path:
-    """An XDMF 3 time series of particles (Polyvertex) referencing the HDF5 datasets."""
-    path = Path(path)
-    with h5py.File(path, "r") as f:
-        t = f["t"][()]
-        n = int(f.attrs["n"])
-        d = int(f.attrs["dim"])
-        if d < 3 and "zeros" not in f:
-            pass
-    if d < 3:
-        with h5py.File(path, "a") as f:
-            if "zeros" not in f:
-                f.create_dataset("zeros", data=np.zeros(n, dtype=np.float32))
-    h5 = path.name
-    axes = "xyz"
+def xdmf_text(f: h5py.File, h5_name: str) -> str:
+    """The XDMF 3 time series (one Polyvertex grid per frame) of the open run file ``f``, its
+    datasets referenced as ``h5_name:/NAME`` (a name relative to the .xdmf file).
 
-    def slab(name, frame, comp=None, ncomp=None):
-        if comp is None:
-            return (
-                f'<DataItem ItemType="HyperSlab" Dimensions="{n}" Type="HyperSlab">'
-                f'<DataItem Dimensions="3 2" Format="XML">{frame} 0 1 1 1 {n}</DataItem>'
-                f'<DataItem Dimensions="{len(t)} {n}" NumberType="Float" Precision="4" Format="HDF">'
-                f"{h5}:/{name}</DataItem></DataItem>"
-            )
+    Per frame: the geometry ``x`` (GeometryType XY in 2D, XYZ in 3D, X_Y_Z with ``zeros`` in 1D)
+    and the point fields ``v`` (Vector), ``vx``.., ``rho``, ``p`` and, where the file has them,
+    ``S`` (Tensor in 3D, a 2x2 Matrix in 2D); ``m`` and ``body`` (the same in every frame).
+    Frames are slices (HyperSlab) of the (F, N, ...) datasets."""
+    frames = int(f["step"].shape[0])
+    t = f["t"][:frames]
+    n, d = int(f.attrs["n"]), int(f.attrs["dim"])
+
+    def heavy(name: str, dims: tuple, number: str = "Float") -> str:
         return (
-            f'<DataItem ItemType="HyperSlab" Dimensions="{n}" Type="HyperSlab">'
-            f'<DataItem Dimensions="3 3" Format="XML">{frame} 0 {comp} 1 1 1 1 {n} 1</DataItem>'
-            f'<DataItem Dimensions="{len(t)} {n} {ncomp}" NumberType="Float" Precision="4" Format="HDF">'
-            f"{h5}:/{name}</DataItem></DataItem>"
+            f'<DataItem Dimensions="{" ".join(map(str, dims))}" NumberType="{number}" Precision="4" '
+            f'Format="HDF">{escape(h5_name)}:/{name}</DataItem>'
         )
 
-    zeros = f'<DataItem Dimensions="{n}" NumberType="Float" Precision="4" Format="HDF">{h5}:/zeros</DataItem>'
+    def slab(name: str, k: int, rest: tuple = (), comp: int | None = None) -> str:
+        """Frame k of dataset ``name`` (frames, n, *rest); only component ``comp`` if given."""
+        full = (f[name].shape[0], n, *rest)
+        start = [k, 0, *([0] * len(rest))]
+        count = [1, n, *rest]
+        if comp is not None:
+            start[2], count[2] = comp, 1
+        out = (n,) if comp is not None or not rest else (n, int(np.prod(rest)))
+        sel = " ".join(map(str, start + [1] * len(full) + count))
+        return (
+            f'<DataItem ItemType="HyperSlab" Dimensions="{" ".join(map(str, out))}" Type="HyperSlab">'
+            f'<DataItem Dimensions="3 {len(full)}" Format="XML">{sel}</DataItem>'
+            f"{heavy(name, full)}</DataItem>"
+        )
+
+    def attribute(name: str, kind: str, item: str) -> str:
+        return f'<Attribute Name="{name}" AttributeType="{kind}" Center="Node">{item}</Attribute>'
+
+    fixed = [attribute("m", "Scalar", heavy("m", (n,)))]
+    if "body" in f:
+        fixed.append(attribute("body", "Scalar", heavy("body", (n,), "Int")))
     grids = []
     for k, tk in enumerate(t):
-        geo = "".join(slab("x", k, c, d) if c < d else zeros for c in range(3))
-        attrs = [
-            f'<Attribute Name="{name}" AttributeType="Scalar" Center="Node">{slab(name, k)}</Attribute>'
-            for name in ("rho", "p")
-        ]
-        attrs += [
-            f'<Attribute Name="v{axes[c]}" AttributeType="Scalar" Center="Node">'
-            f"{slab('v', k, c, d)}</Attribute>"
-            for c in range(d)
-        ]
+        if d == 1:
+            zeros = heavy("zeros", (n,))
+            geo = f'<Geometry GeometryType="X_Y_Z">{slab("x", k, (1,), 0)}{zeros}{zeros}</Geometry>'
+        else:
+            geo = f'<Geometry GeometryType="{"XY" if d == 2 else "XYZ"}">{slab("x", k, (d,))}</Geometry>'
+        attrs = [attribute(name, "Scalar", slab(name, k)) for name in ("rho", "p")]
+        attrs.append(attribute("v", "Vector" if d > 1 else "Scalar", slab("v", k, (d,))))
+        attrs += [attribute(f"v{'xyz'[c]}", "Scalar", slab("v", k, (d,), c)) for c in range(d) if d > 1]
+        if "S" in f:
+            attrs.append(attribute("S", "Tensor" if d == 3 else "Matrix", slab("S", k, (d, d))))
         grids.append(
-            f'<Grid Name="frame{k}" GridType="Uniform"><Time Value="{tk:.9g}"/>'
-            f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}"/>'
-            f'<Geometry GeometryType="X_Y_Z">{geo}</Geometry>{"".join(attrs)}</Grid>'
+            f'<Grid Name="frame{k}" GridType="Uniform"><Time Value="{tk:.17g}"/>'
+            f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}" NodesPerElement="1"/>'
+            f"{geo}{''.join(attrs + fixed)}</Grid>"
         )
-    xml = (
+    return (
         '<?xml version="1.0" ?>\n<Xdmf Version="3.0"><Domain>'
         '<Grid Name="particles" GridType="Collection" CollectionType="Temporal">\n'
         + "\n".join(grids)
         + "\n</Grid></Domain></Xdmf>\n"
     )
-    out = path.with_suffix(".xdmf")
+
+
+def _replace_text(out: Path, text: str) -> Path:
+    """Write ``text`` to ``out`` atomically: an exclusive temporary file beside it, then a rename."""
     tmp, fd = exclusive_temp(out)
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(xml)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
         os.replace(tmp, out)
     except BaseException:
         _discard(tmp)
         raise
     return out
+
+
+def write_xdmf(path: str | os.PathLike) -> Path:
+    """Write (atomically) ``path`` with .xdmf for the closed run file ``path`` (:func:`xdmf_text`)."""
+    path = Path(path)
+    with h5py.File(path, "r") as f:
+        need_zeros = int(f.attrs["dim"]) < 3 and "zeros" not in f
+    if need_zeros:  # files of older versions
+        with h5py.File(path, "a") as f:
+            f.create_dataset("zeros", data=np.zeros(int(f.attrs["n"]), dtype=np.float32))
+    with h5py.File(path, "r") as f:
+        text = xdmf_text(f, path.name)
+    return _replace_text(path.with_suffix(".xdmf"), text)
 
 
 CHECKPOINT_KIND = "sphwarp-checkpoint"

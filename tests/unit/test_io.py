@@ -86,3 +86,120 @@ def test_config_json_is_complete(small_run):
     with h5py.File(path) as f:
         cfg = json.loads(f.attrs["config"])
     assert set(sim.config.params) <= set(cfg)
+
+
+def _xdmf_values(item: ET.Element, folder) -> np.ndarray:
+    """The values an XDMF DataItem (HDF, XML or HyperSlab) stands for, checked against its
+    Dimensions and NumberType."""
+    dims = [int(s) for s in item.get("Dimensions").split()]
+    if item.get("ItemType") == "HyperSlab":
+        sel, src = list(item)
+        sel = _xdmf_values(sel, folder).astype(int)
+        data = _xdmf_values(src, folder)
+        start, stride, count = sel
+        picks = tuple(slice(a, a + s * c, s) for a, s, c in zip(start, stride, count, strict=True))
+        out = data[picks]
+        assert out.size == np.prod(dims)
+        return out.reshape(dims)
+    if item.get("Format") == "XML":
+        return np.array(item.text.split(), dtype=float).reshape(dims)
+    assert item.get("Format") == "HDF"
+    name, h5path = item.text.split(":/")
+    with h5py.File(folder / name, "r") as f:
+        data = f[h5path][()]
+    assert list(data.shape) == dims, (h5path, data.shape, dims)
+    assert data.dtype.kind == {"Float": "f", "Int": "i"}[item.get("NumberType")]
+    assert data.dtype.itemsize == int(item.get("Precision"))
+    return data
+
+
+def _xdmf_frames(path) -> list[dict]:
+    root = ET.parse(path).getroot()
+    frames = []
+    for g in root.findall(".//Grid[@GridType='Uniform']"):
+        geo = g.find("Geometry")
+        items = [_xdmf_values(i, path.parent) for i in geo.findall("DataItem")]
+        x = items[0] if geo.get("GeometryType") in ("XY", "XYZ") else np.stack(items, axis=1)
+        assert x.shape[1] == {"XY": 2, "XYZ": 3, "X_Y_Z": 3}[geo.get("GeometryType")]
+        fields = {
+            a.get("Name"): _xdmf_values(a.find("DataItem"), path.parent) for a in g.findall("Attribute")
+        }
+        frames.append({"t": float(g.find("Time").get("Value")), "x": x, **fields})
+    return frames
+
+
+@pytest.mark.parametrize("scene", ["disk", "rings"])
+def test_xdmf_fields_match_run_file(tmp_path, scene):
+    """Every DataItem's file, path, shape and type agree with the HDF5 file; the frames' x, v,
+    rho, p, m, body and S are those read_run gives."""
+    path = tmp_path / f"{scene}.h5"
+    sim = Simulation.from_scene(scene, {}, device="cpu")
+    with HDF5Writer(path, sim) as w:
+        sim.run(steps=4, every=2, callback=w.write)
+    d = read_run(path)
+    frames = _xdmf_frames(path.with_suffix(".xdmf"))
+    assert len(frames) == len(d["t"]) == 3
+    for k, fr in enumerate(frames):
+        assert fr["t"] == d["t"][k]
+        np.testing.assert_array_equal(fr["x"], d["x"][k])
+        np.testing.assert_array_equal(fr["v"], d["v"][k])
+        np.testing.assert_array_equal(fr["vy"], d["v"][k][:, 1])
+        for name in ("rho", "p", "m", "body"):
+            want = d[name][k] if name in ("rho", "p") else d.get(name)
+            if want is None:
+                assert name not in fr
+            else:
+                np.testing.assert_array_equal(fr[name], want)
+        if scene == "rings":
+            np.testing.assert_array_equal(fr["S"], d["S"][k].reshape(sim.n, 4))
+        else:
+            assert "S" not in fr
+
+
+def _h5_names(xdmf) -> set[str]:
+    items = ET.parse(xdmf).getroot().iter("DataItem")
+    return {i.text.split(":/")[0] for i in items if i.get("Format") == "HDF"}
+
+
+def test_xdmf_of_a_running_job(tmp_path):
+    """After each frame the .xdmf names the file being written, which another process can open."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "live.h5"
+    sim = Simulation.from_scene("disk", {}, device="cpu")
+    seen = []
+
+    def check(s):
+        w.write(s)
+        xdmf = path.with_suffix(".xdmf")
+        names = {
+            i.text.split(":/")[0]
+            for i in ET.parse(xdmf).getroot().iter("DataItem")
+            if i.get("Format") == "HDF"
+        }
+        (name,) = names
+        assert name.startswith(".live.h5.") and name.endswith(".part")
+        probe = f"import h5py; f = h5py.File({str(tmp_path / name)!r}, 'r'); print(f['x'].shape[0])"
+        out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+        seen.append(int(out.stdout))
+        assert len(ET.parse(xdmf).getroot().findall(".//Grid[@GridType='Uniform']")) == seen[-1]
+
+    with HDF5Writer(path, sim) as w:
+        sim.run(steps=2, every=1, callback=check)
+    assert seen == [1, 2, 3]
+    names = {
+        i.text.split(":/")[0]
+        for i in ET.parse(path.with_suffix(".xdmf")).getroot().iter("DataItem")
+        if i.get("Format") == "HDF"
+    }
+    assert names == {"live.h5"} and not list(tmp_path.glob(".*part*"))
+
+
+def test_meshio_reads_xdmf_positions(small_run):
+    meshio = pytest.importorskip("meshio")
+    path, _ = small_run
+    d = read_run(path)
+    with meshio.xdmf.TimeSeriesReader(path.with_suffix(".xdmf")) as reader:
+        points, _ = reader.read_points_cells()
+    np.testing.assert_allclose(points[:, :2], d["x"][0])
