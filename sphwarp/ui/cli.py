@@ -141,6 +141,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rd.add_argument("--range", type=number(float), nargs=2, metavar=("MIN", "MAX"), help="fixed colour range")
 
+    ex = sub.add_parser("export", help="export a .h5 run file to VTK: .vtu per frame + a .pvd time series")
+    ex.add_argument("file", help="HDF5 run file (sphwarp run --out)")
+    ex.add_argument("--vtu", required=True, metavar="DIR", help="folder for FILE_00000.vtu ... and FILE.pvd")
+    ex.add_argument("--force", action="store_true", help="overwrite existing .vtu / .pvd files")
+
     c = sub.add_parser("check", help="run a paper test case and print its metrics")
     c.add_argument("case", choices=["expansion_1d", "disk", "rings", "box_tank"])
     common(c)
@@ -676,6 +681,17 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from sphwarp.export import ExportError, export_vtu
+
+    try:
+        pvd = export_vtu(args.file, args.vtu, force=args.force)
+    except (ExportError, OSError) as e:
+        raise UsageError(f"cannot export {args.file!r}: {' '.join(str(e).split())}") from None
+    print(f"wrote {pvd}")
+    return 0
+
+
 def cmd_check(args) -> int:
     from sphwarp.experiments.checks import CHECKS, COMPARE, format_table
     from sphwarp.ui.progress import Progress
@@ -882,6 +898,7 @@ COMMANDS = {
     "stress": cmd_stress,
     "view": cmd_view,
     "render": cmd_render,
+    "export": cmd_export,
 }
 
 
