@@ -140,6 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--size", type=number(int, 16, 8192), default=640, help="plot size in pixels (default 640)"
     )
     rd.add_argument("--range", type=number(float), nargs=2, metavar=("MIN", "MAX"), help="fixed colour range")
+    rd.add_argument("--force", action="store_true", help="overwrite an existing movie or frame files")
 
     ex = sub.add_parser("export", help="export a .h5 run file to VTK: .vtu per frame + a .pvd time series")
     ex.add_argument("file", help="HDF5 run file (sphwarp run --out)")
@@ -665,6 +666,11 @@ def cmd_render(args) -> int:
         writable_folder(args.out, "--out")
     if _same_file(src, out):
         raise UsageError(f"--out {args.out!r} is the run file being rendered")
+    if not args.force and (
+        (os.path.lexists(out) and not out.is_dir()) or (out.is_dir() and any(out.glob("frame_*.png")))
+    ):
+        what = "output file" if not out.is_dir() else "folder with frame_*.png files"
+        raise UsageError(f"{what} {args.out!r} exists: pass --force to overwrite it")
     if args.range and not args.range[1] > args.range[0]:
         raise UsageError("--range MIN MAX needs MAX > MIN")
     bar = Progress(f"render {src.name} -> {out.name}")

@@ -2,13 +2,14 @@
 
 Particles are rasterised as discs onto a fixed camera (the bounding box of the first and last
 frames; 3D is projected onto x-y, far particles drawn first), coloured by a field over a fixed
-range (the 1st-99th percentile over all frames unless given), with a colour bar and a time stamp
-drawn in a tiny built-in bitmap font.  ``.mp4`` needs the ``imageio-ffmpeg`` package, ``.gif`` and
-a folder of PNGs do not.
+range (the 1st-99th percentile over all frames unless given), with a colour bar labelled with
+the field's name and unit and a time stamp, drawn with Pillow.  ``.mp4`` needs the
+``imageio-ffmpeg`` package, ``.gif`` and a folder of PNGs do not.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import math
 import os
@@ -20,43 +21,56 @@ import numpy as np
 from sphwarp.analysis.fields import SOLID_FIELDS, field_values
 from sphwarp.ui.colors import colormap
 
-# 3x5 bitmap font: each glyph is 5 rows of 3 bits (MSB = left column).
-_FONT = {
-    "0": (7, 5, 5, 5, 7),
-    "1": (2, 6, 2, 2, 7),
-    "2": (7, 1, 7, 4, 7),
-    "3": (7, 1, 7, 1, 7),
-    "4": (5, 5, 7, 1, 1),
-    "5": (7, 4, 7, 1, 7),
-    "6": (7, 4, 7, 5, 7),
-    "7": (7, 1, 1, 1, 1),
-    "8": (7, 5, 7, 5, 7),
-    "9": (7, 5, 7, 1, 7),
-    ".": (0, 0, 0, 0, 2),
-    "-": (0, 0, 7, 0, 0),
-    "+": (0, 2, 7, 2, 0),
-    "=": (0, 7, 0, 7, 0),
-    " ": (0, 0, 0, 0, 0),
-    "t": (2, 7, 2, 2, 3),
-    "e": (0, 7, 7, 4, 7),
+# field -> (label, SI unit); scenes whose units are not SI are labelled non-dimensional
+FIELD_UNITS = {
+    "pressure": ("pressure p", "Pa"),
+    "density": ("density rho", "kg/m^3"),
+    "speed": ("speed |v|", "m/s"),
+    "stress": ("stress (von Mises)", "Pa"),
 }
 
 
+def is_si(units: str) -> bool:
+    """Whether a run's ``units`` attribute says SI (e.g. ``SI: m, s, kg``)."""
+    return units.strip().upper().startswith("SI")
+
+
+def field_label(field: str, units: str) -> tuple[str, str]:
+    """(name, unit in brackets) of a colour-map field for a run of the given ``units`` text."""
+    name, unit = FIELD_UNITS[field]
+    return name, f"[{unit}]" if is_si(units) else "[non-dimensional]"
+
+
+@functools.lru_cache(maxsize=16)
+def _font(px: int):
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=px)  # a scalable font where Pillow has FreeType
+    except (TypeError, ValueError, OSError, ImportError):
+        return ImageFont.load_default()
+
+
+def _px(scale: int) -> int:
+    return max(6 * scale, 8)
+
+
 def draw_text(img: np.ndarray, text: str, x: int, y: int, scale: int = 3, colour=(255, 255, 255)) -> None:
-    """Draw ``text`` (digits, . - + = e t and space) with its top-left corner at pixel (x, y)."""
-    h, w = img.shape[:2]
-    for k, ch in enumerate(text):
-        rows = _FONT.get(ch, _FONT[" "])
-        for r, bits in enumerate(rows):
-            for c in range(3):
-                if bits & (4 >> c):
-                    y0, x0 = y + r * scale, x + (4 * k + c) * scale
-                    if 0 <= y0 and y0 + scale <= h and 0 <= x0 and x0 + scale <= w:
-                        img[y0 : y0 + scale, x0 : x0 + scale] = colour
+    """Draw ``text`` (Pillow's default font, about 6 x ``scale`` pixels high) with its top-left
+    corner at pixel (x, y) of the (H, W, 3) uint8 image ``img``, in place."""
+    from PIL import Image, ImageDraw
+
+    pic = Image.fromarray(img)
+    font = _font(_px(scale))
+    left, top, _, _ = font.getbbox(text)
+    ImageDraw.Draw(pic).text((x - left, y - top), text, fill=tuple(colour), font=font)
+    img[...] = np.asarray(pic)
 
 
 def text_width(text: str, scale: int = 3) -> int:
-    return (4 * len(text) - 1) * scale
+    """The width in pixels of ``text`` as :func:`draw_text` draws it."""
+    left, _, right, _ = _font(_px(scale)).getbbox(text)
+    return int(math.ceil(right - left))
 
 
 def _disc(radius: float) -> tuple[np.ndarray, np.ndarray]:
@@ -114,10 +128,23 @@ def _fmt(v: float) -> str:
     return s.replace("e+0", "e+").replace("e-0", "e-")
 
 
-def colour_bar(img: np.ndarray, lo: float, hi: float, x0: int, width: int = 16, scale: int = 2) -> None:
-    """A vertical colour bar at column x0 with its range written beside it."""
+def colour_bar(
+    img: np.ndarray,
+    lo: float,
+    hi: float,
+    x0: int,
+    width: int = 16,
+    scale: int = 2,
+    label: tuple[str, str] | None = None,
+) -> None:
+    """A vertical colour bar at column x0 with its range written beside it and ``label`` (name,
+    unit) in two lines above it."""
     h = img.shape[0]
-    top, bottom = 30, h - 30
+    top = min(48, h // 4)  # small pictures: the bar still has a height
+    bottom = max(h - min(30, h // 8), top + 2)
+    if label is not None:
+        draw_text(img, label[0], x0, 6, scale)
+        draw_text(img, label[1], x0, 6 + _px(scale) + 4, scale)
     u = np.linspace(1.0, 0.0, bottom - top)
     img[top:bottom, x0 : x0 + width] = colormap(u)[:, None, :]
     draw_text(img, _fmt(hi), x0 + width + 6, top, scale)
@@ -138,8 +165,12 @@ def render_file(
     size: int = 640,
     vrange: tuple[float, float] | None = None,
     progress=None,
+    labels: bool = True,
 ) -> Path:
     """Write ``out`` (``.mp4``, ``.gif`` or a folder for PNG frames) from the run file ``path``.
+
+    ``labels``: the colour bar's field name and unit and each frame's time stamp (off: the bare
+    bar and its numbers).
 
     ``progress(state, fraction)`` is called after each frame (``state.t``, ``state.step_count``).
     Returns the path written.
@@ -189,7 +220,10 @@ def render_file(
             _discard(tmp)
             tmp.mkdir()
         try:
-            _render_frames(f, tmp, kind, field, fps, (t, steps), vrange, cam, radius, size, progress)
+            units = f.attrs.get("units", "")
+            units = units.decode("utf-8", "replace") if isinstance(units, bytes) else str(units)
+            text = (field_label(field, units), " s" if is_si(units) else "") if labels else None
+            _render_frames(f, tmp, kind, field, fps, (t, steps), vrange, cam, radius, size, progress, text)
             if kind != "frames":
                 os.replace(tmp, out)
             elif not out.exists():
@@ -207,14 +241,17 @@ def render_file(
     return out
 
 
-def _render_frames(f, out: Path, kind: str, field, fps, index, vrange, cam, radius, size, progress) -> None:
+def _render_frames(
+    f, out: Path, kind: str, field, fps, index, vrange, cam, radius, size, progress, text=None
+) -> None:
     """Draw every frame of the open run file ``f`` (``index``: its t and step) into ``out``, a
-    movie file (``kind`` .gif or .mp4) or a folder of PNG files (``kind`` frames)."""
+    movie file (``kind`` .gif or .mp4) or a folder of PNG files (``kind`` frames).  ``text``:
+    (the bar's (name, unit), the time's unit) or None for no labels."""
     import imageio.v2 as imageio
 
     t, steps = index
     nf = len(t)
-    bar_w = 120
+    bar_w = 160
     width, height = size + bar_w, size
     width += (-width) % 16  # codecs want multiples of 16
     writer = None
@@ -237,8 +274,9 @@ def _render_frames(f, out: Path, kind: str, field, fps, index, vrange, cam, radi
             img = np.zeros((height, width, 3), dtype=np.uint8)
             img[:] = (18, 18, 24)
             img[:, :size] = plot
-            colour_bar(img, vrange[0], vrange[1], size + 8)
-            draw_text(img, f"t = {t[k]:.4f}", 10, 10, 3)
+            colour_bar(img, vrange[0], vrange[1], size + 8, label=text[0] if text else None)
+            if text:
+                draw_text(img, f"t = {t[k]:.5g}{text[1]}", 10, 10, 3)
             if kind == "frames":
                 imageio.imwrite(out / f"frame_{k:05d}.png", img)
             else:

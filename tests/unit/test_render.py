@@ -105,3 +105,43 @@ def test_stress_field_for_solids(tmp_path):
     fluid = tmp_path / "disk.h5"
     assert main(["run", "disk", "--steps", "2", "--out", str(fluid)]) == 0
     assert main(["render", str(fluid), "--out", str(tmp_path / "x.gif"), "--field", "stress"]) == 2
+
+
+def test_bar_label_and_time_stamp(run_file, tmp_path):
+    """The field's name and unit above the bar and the time stamp are drawn (text pixels where a
+    frame rendered without labels has none)."""
+    from sphwarp.ui.render import field_label, render_file
+
+    assert field_label("pressure", "SI: m, s, kg") == ("pressure p", "[Pa]")
+    assert field_label("density", "non-dimensional (rho0 = 1)")[1] == "[non-dimensional]"
+    a, b = tmp_path / "with", tmp_path / "without"
+    render_file(run_file, a, field="pressure", size=320)
+    render_file(run_file, b, field="pressure", size=320, labels=False)
+    im_a, im_b = (imageio.imread(p / "frame_00001.png") for p in (a, b))
+    assert im_a.shape == im_b.shape
+    head_a, head_b = im_a[:46, 320:], im_b[:46, 320:]  # the label above the bar
+    assert (head_a.max(axis=2) > 200).sum() > 50 and not (head_b.max(axis=2) > 200).any()
+    stamp_a, stamp_b = im_a[:40, :200], im_b[:40, :200]
+    assert (stamp_a.max(axis=2) > 200).sum() > 50 and not np.array_equal(stamp_a, stamp_b)
+    np.testing.assert_array_equal(im_a[48:-30, 328:344], im_b[48:-30, 328:344])  # the same bar
+
+
+def test_render_force_rule(run_file, tmp_path, capsys):
+    """Like run: an existing movie (or frame files in a folder) is replaced only with --force."""
+    gif = tmp_path / "m.gif"
+    gif.write_bytes(b"precious")
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    (frames / "frame_00000.png").write_bytes(b"precious")
+    for out in (gif, frames):
+        capsys.readouterr()
+        assert main(["render", str(run_file), "--out", str(out), "--size", "64"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--force" in err[0]
+    assert gif.read_bytes() == b"precious" and (frames / "frame_00000.png").read_bytes() == b"precious"
+    for out in (gif, frames):
+        assert main(["render", str(run_file), "--out", str(out), "--size", "64", "--force"]) == 0
+    assert gif.read_bytes() != b"precious" and len(list(frames.glob("frame_*.png"))) == 5
+    empty = tmp_path / "empty"
+    empty.mkdir()  # an empty folder is no overwrite
+    assert main(["render", str(run_file), "--out", str(empty), "--size", "64"]) == 0
