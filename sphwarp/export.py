@@ -83,7 +83,13 @@ def export_vtu(path: str | os.PathLike, folder: str | os.PathLike, force: bool =
             info = check_run_file(f)
         except RunFileError as e:
             raise ExportError(f"{str(path)!r}: {e}") from None
-        nf = info["frames"]
+        nf, n = info["frames"], info["n"]
+        for name in ("m", "body"):
+            ds = f.get(name)
+            if ds is not None and (
+                not isinstance(ds, h5py.Dataset) or ds.shape != (n,) or ds.dtype.kind not in "iuf"
+            ):
+                raise ExportError(f"{str(path)!r}: {name} is not a dataset of {n} numbers")
         if folder.exists() and not folder.is_dir():
             raise ExportError(f"--vtu {str(folder)!r} is not a folder")
         if not folder.exists():

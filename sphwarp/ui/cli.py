@@ -692,7 +692,7 @@ def cmd_export(args) -> int:
 
     try:
         pvd = export_vtu(args.file, args.vtu, force=args.force)
-    except (ExportError, OSError) as e:
+    except (ExportError, OSError, KeyError, TypeError) as e:
         raise UsageError(f"cannot export {args.file!r}: {' '.join(str(e).split())}") from None
     print(f"wrote {pvd}")
     return 0

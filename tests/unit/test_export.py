@@ -6,6 +6,7 @@ import base64
 import os
 import xml.etree.ElementTree as ET
 
+import h5py
 import numpy as np
 import pytest
 
@@ -81,8 +82,6 @@ def test_export_bad_inputs(tmp_path, capsys):
     text = tmp_path / "a.h5"
     text.write_text("not hdf5")
     plain = tmp_path / "plain.h5"
-    import h5py
-
     with h5py.File(plain, "w") as f:
         f["x"] = np.zeros(3)
     locked = tmp_path / "ro"
@@ -90,12 +89,23 @@ def test_export_bad_inputs(tmp_path, capsys):
     locked.chmod(0o500)
     run = tmp_path / "r.h5"
     assert main(["run", "disk", "--steps", "1", "--out", str(run)]) == 0
+    bad_m, no_frames = tmp_path / "bad_m.h5", tmp_path / "no_frames.h5"
+    for bad in (bad_m, no_frames):
+        bad.write_bytes(run.read_bytes())
+    with h5py.File(bad_m, "a") as f:
+        del f["m"]
+        f["m"] = np.zeros(3)
+    with h5py.File(no_frames, "a") as f:
+        for k in ("t", "step", "h", "x", "v", "rho", "p"):
+            f[k].resize(0, axis=0)
     capsys.readouterr()
     cases = [
         ([str(tmp_path / "none.h5"), "--vtu", str(tmp_path / "o")], "does not exist"),
         ([str(text), "--vtu", str(tmp_path / "o")], "not an HDF5 file"),
         ([str(plain), "--vtu", str(tmp_path / "o")], "not a sphwarp run file"),
         ([str(run), "--vtu", str(tmp_path / "no" / "o")], "does not exist"),
+        ([str(bad_m), "--vtu", str(tmp_path / "o")], "m is not a dataset"),
+        ([str(no_frames), "--vtu", str(tmp_path / "o")], "no frames"),
         ([str(run), "--vtu", str(text)], "not a folder"),
     ]
     if os.geteuid() != 0:
