@@ -31,10 +31,8 @@ def _array(name: str, a: np.ndarray, components: int = 1) -> str:
     kind = _VTK_TYPES[a.dtype.str[1:]]
     raw = a.astype(a.dtype.newbyteorder("<"), copy=False).tobytes()
     blob = base64.b64encode(np.uint64(len(raw)).tobytes() + raw).decode("ascii")
-    return (
-        f'<DataArray type="{kind}" Name={quoteattr(name)} NumberOfComponents="{components}" '
-        f'format="binary">{blob}</DataArray>'
-    )
+    comps = f' NumberOfComponents="{components}"' if components > 1 else ""
+    return f'<DataArray type="{kind}" Name={quoteattr(name)}{comps} format="binary">{blob}</DataArray>'
 
 
 def _pad3(a: np.ndarray) -> np.ndarray:
