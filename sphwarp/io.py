@@ -438,7 +438,7 @@ def xdmf_text(f: h5py.File, h5_name: str) -> str:
 
     def slab(name: str, k: int, rest: tuple = (), comp: int | None = None) -> str:
         """Frame k of dataset ``name`` (frames, n, *rest); only component ``comp`` if given."""
-        full = (f[name].shape[0], n, *rest)
+        full = (frames, n, *rest)
         start = [k, 0, *([0] * len(rest))]
         count = [1, n, *rest]
         if comp is not None:
