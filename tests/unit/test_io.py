@@ -128,7 +128,7 @@ def _xdmf_frames(path) -> list[dict]:
     return frames
 
 
-@pytest.mark.parametrize("scene", ["disk", "rings"])
+@pytest.mark.parametrize("scene", ["disk", "rings", "lattice_1d"])
 def test_xdmf_fields_match_run_file(tmp_path, scene):
     """Every DataItem's file, path, shape and type agree with the HDF5 file; the frames' x, v,
     rho, p, m, body and S are those read_run gives."""
@@ -141,9 +141,12 @@ def test_xdmf_fields_match_run_file(tmp_path, scene):
     assert len(frames) == len(d["t"]) == 3
     for k, fr in enumerate(frames):
         assert fr["t"] == d["t"][k]
-        np.testing.assert_array_equal(fr["x"], d["x"][k])
-        np.testing.assert_array_equal(fr["v"], d["v"][k])
-        np.testing.assert_array_equal(fr["vy"], d["v"][k][:, 1])
+        dim = d["x"].shape[2]
+        np.testing.assert_array_equal(fr["x"][:, :dim], d["x"][k])
+        assert not fr["x"][:, dim:].any()
+        np.testing.assert_array_equal(fr["v"].reshape(sim.n, dim), d["v"][k])
+        if dim > 1:
+            np.testing.assert_array_equal(fr["vy"], d["v"][k][:, 1])
         for name in ("rho", "p", "m", "body"):
             want = d[name][k] if name in ("rho", "p") else d.get(name)
             if want is None:
