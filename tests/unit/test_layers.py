@@ -22,7 +22,7 @@ LAYERS = [
     ("sphwarp.scenes",),
     ("sphwarp.config",),
     ("sphwarp.analysis",),
-    ("sphwarp.checkpoint", "sphwarp.simulation", "sphwarp.io", "sphwarp.resources"),
+    ("sphwarp.checkpoint", "sphwarp.simulation", "sphwarp.io", "sphwarp.export", "sphwarp.resources"),
     ("sphwarp.experiments",),
     ("sphwarp.ui", "sphwarp.__main__"),
 ]
