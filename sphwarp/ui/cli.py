@@ -154,6 +154,8 @@ def build_parser() -> argparse.ArgumentParser:
     _view_options(r)
 
     sub.add_parser("scenes", help="list the built-in scenes")
+    c = sub.add_parser("completion", help="print a shell completion script (bash; zsh via bashcompinit)")
+    c.add_argument("shell", choices=["bash"], help="the shell")
     k = sub.add_parser("keys", help="the scene keys: default, type, range, unit, doc (of SCENE if given)")
     k.add_argument("scene", nargs="?", help="built-in scene name or a .toml file: its values and own keys")
     k.add_argument("--json", action="store_true", help="print one JSON object")
@@ -320,6 +322,14 @@ def cmd_keys(args) -> int:
     from sphwarp.ui.keys import cmd_keys
 
     return cmd_keys(args)
+
+
+def cmd_completion(_args) -> int:
+    from sphwarp.config import builtin_scenes
+    from sphwarp.ui.completion import bash_script
+
+    print(bash_script(build_parser(), list(builtin_scenes())), end="")
+    return 0
 
 
 def cmd_scenes(_args) -> int:
@@ -992,6 +1002,7 @@ def cmd_dispersion(args) -> int:
 COMMANDS = {
     "run": cmd_run,
     "scenes": cmd_scenes,
+    "completion": cmd_completion,
     "keys": cmd_keys,
     "check": cmd_check,
     "bench": cmd_bench,
