@@ -59,6 +59,11 @@ _PHYSICS_KEYS = ("eos", "rho0", "c0", "gamma", "alpha", "beta", "visc_all_pairs"
 _PHYSICS_KEYS += ("xsph_eps", "solid", "mu", "h_over_dp")
 
 
+def _end_tolerance(t_end: float) -> float:
+    """How close to ``t_end`` a run counts as there (-inf for no end: never there)."""
+    return 1e-9 * max(abs(t_end), 1.0) if t_end < math.inf else -math.inf
+
+
 def physics_of(c: Config, boundary: bool) -> Physics:
     """The right-hand side's constants from a validated config."""
     return Physics(
@@ -395,7 +400,7 @@ class Simulation:
         """Up to ``n`` steps (of ``dt``, else the scene's rule, not past ``t_end``): fewer only where
         a CFL block reached ``t_end``.  Returns the steps done."""
         done = 0
-        tol = 1e-9 * max(abs(t_end), 1.0) if t_end < math.inf else -math.inf
+        tol = _end_tolerance(t_end)
         while done < n and t_end - self.t > tol:
             sort = self.sort_every and self.step_count % self.sort_every == 0
             sort = sort and self._sorted_at != self.step_count  # (not again after a step taken back)
@@ -465,7 +470,7 @@ class Simulation:
         c, rhs, nl, graphs = self.config, self.rhs, self.nlist, self.graphs
         fixed = c.dt is not None
         h = float(c.dt) if fixed else DeviceDt(self.clock.array, DT)
-        tol = 1e-9 * max(abs(t_end), 1.0) if t_end < math.inf else -math.inf
+        tol = _end_tolerance(t_end)
         status = graphs.status
         valid = [self.derivatives_valid]  # the derivatives' validity before each recorded step
         carries = self.integrator.evals == 1  # (the integrators that reuse derivatives across steps)
@@ -583,7 +588,7 @@ class Simulation:
         dt = self.config.dt
         if dt is None:
             return 0
-        t, k, tol = self.t, 0, 1e-9 * max(abs(t_end), 1.0)
+        t, k, tol = self.t, 0, _end_tolerance(t_end)
         while k < self.block_steps and t_end - t > tol and t_end - t >= dt:
             t += dt
             k += 1
@@ -619,7 +624,7 @@ class Simulation:
                     break
             else:
                 remaining = t_end - self.t
-                if remaining <= 1e-9 * max(abs(t_end), 1.0):
+                if remaining <= _end_tolerance(t_end):
                     break
                 if self.config.dt is None:  # the CFL rule: blocks stop at t_end on the device
                     n, dt = self.block_steps, None

@@ -182,22 +182,20 @@ class RightHandSide:
                     raise UncapturableError("the list must be valid when a block is recorded")
                 nl.rebuild(x, support)
         self.eos(rho, x, limit2)  # also checks the list, when it was not just built
-        if limit2 is not None and self.capturing is not None:
-            # inside a captured block the device decides: rebuild under a conditional node
+        # Inside a captured block the device decides: the rebuild sits under a conditional node.
+        # Otherwise, on a GPU the pair passes are launched before the check's answer arrives (so
+        # the device does not wait for the host); if a particle has moved too far, the list is
+        # rebuilt and they run again, overwriting every output.  The CPU reads the answer first.
+        checked, in_block = limit2 is not None, self.capturing is not None
+        if checked and in_block:
             nl.rebuild_if_moved(x, support, self.capturing, REBUILDS)
-            self.pair_passes(x, v, F, D, W, S, dS)
-        elif limit2 is not None:
-            # On a GPU the pair passes are launched before the check's answer arrives (so the
-            # device does not wait for the host); if a particle has moved too far, the list is
-            # rebuilt and they run again, overwriting every output.  The CPU reads the answer first.
+        elif checked:
             nl.request()
             if not self.speculate and nl.moved():
                 nl.rebuild(x, support)
-            self.pair_passes(x, v, F, D, W, S, dS)
-            if self.speculate and nl.moved():
-                nl.rebuild(x, support)
-                self.pair_passes(x, v, F, D, W, S, dS)
-        else:
+        self.pair_passes(x, v, F, D, W, S, dS)
+        if checked and not in_block and self.speculate and nl.moved():
+            nl.rebuild(x, support)
             self.pair_passes(x, v, F, D, W, S, dS)
         if self.rigid is not None:
             self.rigid.accelerations(x, self.state.m, F, self.rigid.A if A is None else A)
