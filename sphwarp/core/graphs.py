@@ -140,7 +140,6 @@ class StepGraphs:
     def _capture(self, holders: Sequence, steps: Sequence[Callable[[], None]], prelude):
         before = [array_refs(h) for h in holders]
         afters = []
-        graph = None
         wp.capture_begin(device=self.device)
         try:
             wp.launch(_open_block, 1, inputs=[self.status], device=self.device)

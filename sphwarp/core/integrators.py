@@ -175,9 +175,7 @@ def _launch_combination(kernel, out, arrays_and_coefs: list) -> None:
         if isinstance(item, wp.array) or item is None:
             inputs.append(item)
         else:
-            k, clk = _coef(item, clock)
-            if clk is not clock:
-                clock = clk
+            k, clock = _coef(item, clock)  # (a device-dt coefficient names the clock to pass)
             inputs.append(k)
     wp.launch(kernel, dim=out.shape[0], inputs=[*inputs, clock], device=out.device)
 
