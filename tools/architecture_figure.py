@@ -15,11 +15,14 @@ from matplotlib.patches import FancyArrowPatch, FancyBboxPatch  # noqa: E402
 
 # (name, what it holds), lowest layer last; a module imports only from its own layer or lower.
 LAYERS = [
-    ("sphwarp/ui/", "cli, argtypes, progress, viewer (display, live, replay), render, colors"),
+    (
+        "sphwarp/ui/",
+        "cli, argtypes, progress, viewer (display, live, replay), render, colors, keys,\ncompletion",
+    ),
     ("sphwarp/experiments/", "check, accuracy, stress, bench, linearise: one runner, rows out"),
     (
-        "simulation.py   checkpoint.py   io.py",
-        "orchestration only; snapshot/restore; HDF5 + XDMF, checkpoint files",
+        "simulation.py   checkpoint.py   io.py   export.py",
+        "orchestration only; snapshot/restore; HDF5 + XDMF, checkpoint files, VTK export",
     ),
     ("sphwarp/analysis/", "arrays in, numbers out: metrics, dispersion relation, fields"),
     ("sphwarp/config.py", "scene file + overrides -> validated Config"),
@@ -28,7 +31,7 @@ LAYERS = [
     (
         "sphwarp/core/   (Warp + NumPy only)",
         "kernels, eos, equations (the paper's terms), neighbors (pair_loop), passes,\n"
-        "evaluation, state, integrators, system, health, graphs, clock, gather, particles, rigid",
+        "evaluation, state, integrators, system, health, graphs, clock, gather, particles, rigid, quiet",
     ),
 ]
 COLOURS = ["#f2d7d5", "#fae5d3", "#fcf3cf", "#e9f7ef", "#d5f5e3", "#d6eaf8", "#ebf5fb", "#e8daef"]
