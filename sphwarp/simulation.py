@@ -30,6 +30,7 @@ from sphwarp.core.graphs import (
     KEPT,
     OVERFLOW,
     REBUILDS,
+    STALE,
     STEPS,
     StepGraphs,
     arrangement,
@@ -192,6 +193,7 @@ class Simulation:
         self.health = HealthCheck(p.x, p.v, config.h, config.c0, config.rho0, self.device)
         self.check_every = 1  # blow-up detection every step (0: off)
         self._sorted_at = -1  # the step count at the last cell sort (reset, restore: none)
+        self._redo_plainly = False  # a block's step was taken back: the next step is plain
         self.clock = Clock(self.device)
         # steps in one captured block at most (one host read per block); on the CPU fewer where
         # the particles are many, so that a block (and the wait for a Ctrl-C) stays short
@@ -603,7 +605,8 @@ class Simulation:
         the number of steps it advanced (0: none, step plainly; -1: none, a CFL block found
         ``t_end`` reached)."""
         k = self._block_length(n, dt)
-        if k == 0:
+        redo, self._redo_plainly = self._redo_plainly, False  # (a step just taken back)
+        if k == 0 or redo or (sort and not self.graphs.grid_in_body):  # (a sort builds a grid)
             return 0
         c, rhs, nl, graphs = self.config, self.rhs, self.nlist, self.graphs
         fixed = c.dt is not None
@@ -626,11 +629,12 @@ class Simulation:
                 self.health.launch(self.state)
             # (checks off: no index is below 0, so the stale verdict never stops the block)
             n_check = self.health.n if self.check_every else 0
-            close_step(status, self.health.bad, n_check, nl.overflow, self.clock.array)
+            close_step(status, self.health.bad, n_check, nl.overflow, nl.moved_flag, self.clock.array)
 
         def record(step: Callable[[], None]) -> Callable[[], None]:
             def recorded() -> None:
                 rhs.capturing, rhs.split.capturing = status, True
+                rhs.rebuild_in_block = graphs.grid_in_body
                 try:
                     step()
                 finally:
@@ -652,18 +656,24 @@ class Simulation:
         if result is None:
             return 0
         ran, fault = int(result[STEPS]), int(result[FAULT])
-        nl.builds += int(result[KEPT if fault == OVERFLOW else REBUILDS])
+        takeback = fault in (OVERFLOW, STALE)
+        nl.builds += int(result[KEPT if takeback else REBUILDS])
+        t_prev = self.t
         if fixed:
             for _ in range(ran):
+                t_prev = self.t
                 self._advance(c.dt)
         elif ran:
-            t, last_dt, _ = self.clock.read()
-            self.t, self.step_count, self.last_dt = float(t), self.step_count + ran, float(last_dt)
+            t, last_dt, _, t_prev = (float(r) for r in self.clock.read())
+            self.t, self.step_count, self.last_dt = t, self.step_count + ran, last_dt
         if ran:
             self.derivatives_valid = carries
-        if fault == OVERFLOW:
-            # the last step's list did not fit: take it back; the plain step redoes it, growing the list
-            self.rollback()
+        if takeback:
+            # the last step's list did not fit (the plain step redoes the step, growing the list),
+            # or went stale where the graph cannot rebuild it: nothing rebuilt it then, so it
+            # stands, and the plain step checks and rebuilds it where a plain run would
+            self.rollback(t_prev, keep_list=fault == STALE)
+            self._redo_plainly = True
             graphs.takebacks += 1
             return ran - 1
         if fault == HEALTH:
@@ -681,8 +691,11 @@ class Simulation:
         """Raise :class:`SimulationError` if the state is not sane (:class:`HealthCheck`)."""
         self.health.check(self.state, self.step_count, self.t, self.last_dt, self.dt_limit0)
 
-    def rollback(self) -> None:
-        """Return to the start of the last step (its state is kept in x0, v0, rho0).
+    def rollback(self, t: float | None = None, keep_list: bool = False) -> None:
+        """Return to the start of the last step (its state is kept in x0, v0, rho0), at time ``t``
+        (default: t - the last dt, which may differ from the step's start t in the last bit).
+        ``keep_list``: the Verlet list was not rebuilt in the step, so it stands (its moved flag
+        cleared, to be checked again); otherwise it is rebuilt at the next evaluation.
 
         An integrator that carries derivatives across steps swapped the step's start ones into
         the work arrays, which nothing wrote since: they are swapped back (evaluated again at the
@@ -690,9 +703,12 @@ class Simulation:
         self.system.restore_start()
         if self.derivatives_valid:
             self.system.swap_derivatives()
-        self.t -= self.last_dt
+        self.t = self.t - self.last_dt if t is None else t
         self.step_count -= 1
-        self.nlist.invalidate()
+        if keep_list:
+            self.nlist.moved_flag.zero_()
+        else:
+            self.nlist.invalidate()
 
     def memory_bytes(self) -> dict:
         """Device bytes held by this simulation: state and work arrays (with the half lists' rows of

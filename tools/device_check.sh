@@ -24,6 +24,10 @@ refs=${REFS:-.gpu/refs}
 before=${BEFORE:-.gpu/before}
 warp_site=${SPHWARP_WARP_DIR:-}
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader
+sw() {  # sw ARGS...: the sphwarp command (from /tmp: `-m` puts the working folder first on the
+        # path, and this tree's sphwarp has its scenes only in with_warp.sh's staged copy)
+    (cd /tmp && python3 -m sphwarp "$@")
+}
 old() {  # old ARGS...: python3 ARGS with the tree in $before instead of this one
     (cd /tmp && PYTHONPATH="$warp_site:$OLDPWD/$before" python3 "$@")
 }
@@ -43,10 +47,10 @@ for p in "$@"; do
                 python3 tools/restart_check.py --device cuda:0 --scene "$s" --steps 100 2>&1 | grep -v "^Warp" | tail -3
             done | tee -a "$out/parity.txt" ;;
         speed)
-            B="-m sphwarp bench speed --no-startup --baseline-n 0 --device cuda:0 --json"
+            B="bench speed --no-startup --baseline-n 0 --device cuda:0 --json"
             # shellcheck disable=SC2086
-            { python3 $B --cases disk,rings --n 4000000 | tail -1
-              python3 $B --cases sphere --n 1000000 4000000 8000000 | tail -1; } 2>/dev/null | tee "$out/speed.txt" ;;
+            { sw $B --cases disk,rings --n 4000000 | tail -1
+              sw $B --cases sphere --n 1000000 4000000 8000000 | tail -1; } 2>/dev/null | tee "$out/speed.txt" ;;
         vec2)
             python3 tools/vec2_probe.py --device cuda:0 --n 1000000 4000000 2>&1 | grep -v "^Warp" | tee "$out/vec2.txt" ;;
         before)
@@ -54,20 +58,20 @@ for p in "$@"; do
             # shellcheck disable=SC2086
             old $B --cases disk,rings --n 4000000 2>/dev/null | tail -1 | tee "$out/speed_before.txt" ;;
         scenes)
-            python3 -m sphwarp bench scenes --device cuda:0 --seconds 2 --json 2>/dev/null | tail -1 | tee "$out/scenes.txt" ;;
+            sw bench scenes --device cuda:0 --seconds 2 --json 2>/dev/null | tail -1 | tee "$out/scenes.txt" ;;
         dam)
             for rw in martin_moyce:160:dynamic martin_moyce:320:dynamic dam_break:160:adami \
                 dam_break:160:dynamic dam_break:320:adami; do
                 IFS=: read -r case res wall <<< "$rw"
                 f="$out/${case}_${res}_${wall}.json"
-                python3 -m sphwarp check "$case" -q --device cuda:0 --set "resolution=$res" --set eps=0 \
+                sw check "$case" -q --device cuda:0 --set "resolution=$res" --set eps=0 \
                     --set "wall=$wall" --json 2>/dev/null | tail -1 > "$f"
                 python3 -c "import json,sys; r=json.load(open(sys.argv[1]))['runs'][0]; r.pop('series'); print(r)" "$f"
             done ;;
         remedies)
-            python3 - <<'PY' 2>&1 | grep -v "^Warp" | tee "$out/remedies.txt"
-import json, sys
-sys.path.insert(0, "tools")
+            (cd /tmp && TOOLS="$OLDPWD/tools" python3 - <<'PY') 2>&1 | grep -v "^Warp" | tee "$out/remedies.txt"
+import json, os, sys
+sys.path.insert(0, os.environ["TOOLS"])  # (run from /tmp: see sw)
 from feature_cost import probe
 from remedies_table import REMEDIES
 for name, (keys, _) in REMEDIES.items():

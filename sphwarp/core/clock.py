@@ -7,11 +7,11 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from sphwarp.core.graphs import GO
+from sphwarp.core.graphs import DT, GO, T_END, T_PREV, T
 
 wp.set_module_options({"enable_backward": False})
 
-T, DT, T_END = 0, 1, 2  # the clock's entries (float64)
+__all__ = ["DT", "T", "T_END", "T_PREV", "Clock"]  # (the entries' layout is the graphs' module's)
 
 
 @wp.kernel
@@ -47,11 +47,12 @@ def _cfl_step(
 
 
 class Clock:
-    """``t``, ``dt`` and ``t_end`` of the current step in one float64 device array."""
+    """``t``, ``dt`` and ``t_end`` of the current step in one float64 device array (and the t
+    before a block's last step)."""
 
     def __init__(self, device):
         self.device = device
-        self.array = wp.zeros(3, dtype=wp.float64, device=device)
+        self.array = wp.zeros(4, dtype=wp.float64, device=device)
         self._go = wp.ones(1, dtype=int, device=device)  # (the plain CFL step: never stopped)
 
     def set(self, t: float, dt: float, t_end: float) -> None:
@@ -65,5 +66,5 @@ class Clock:
         wp.launch(_cfl_step, 1, inputs=inputs, device=self.device)
 
     def read(self) -> np.ndarray:
-        """(t, dt, t_end) on the host (waits for the kernels before)."""
+        """(t, dt, t_end, t before the last block step) on the host (waits for the kernels before)."""
         return self.array.numpy().astype(np.float64)

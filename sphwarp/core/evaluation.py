@@ -128,6 +128,9 @@ class RightHandSide:
         # while a block of steps is recorded into a graph: the block's status array
         # (sphwarp.core.graphs), where list rebuilds are counted; no host reads then
         self.capturing: wp.array | None = None
+        # whether such a block may rebuild the list itself (StepGraphs.grid_in_body, set with
+        # capturing); if not, a moved flag stops the block and the step is redone plainly
+        self.rebuild_in_block = True
         self._body_a = rigid.A0 if rigid is not None else None  # see evaluate
         self.mat = material(phys.rho0, phys.c0, phys.gamma)
         self.g = wp.vec3(*(list(phys.g) + [0.0] * (3 - phys.dim)))
@@ -210,13 +213,15 @@ class RightHandSide:
                     raise UncapturableError("the list must be valid when a block is recorded")
                 nl.rebuild(x, support)
         self.eos(rho, x, limit2)  # also checks the list, when it was not just built
-        # Inside a captured block the device decides: the rebuild sits under a conditional node.
+        # Inside a captured block the device decides: the rebuild sits under a conditional node
+        # (or, where a graph cannot build a grid there, the flag stops the block: close_step).
         # Otherwise, on a GPU the pair passes are launched before the check's answer arrives (so
         # the device does not wait for the host); if a particle has moved too far, the list is
         # rebuilt and they run again, overwriting every output.  The CPU reads the answer first.
         checked, in_block = limit2 is not None, self.capturing is not None
         if checked and in_block:
-            nl.rebuild_if_moved(x, support, self.capturing, REBUILDS)
+            if self.rebuild_in_block:
+                nl.rebuild_if_moved(x, support, self.capturing, REBUILDS)
         elif checked:
             nl.request()
             if not self.speculate and nl.moved():

@@ -4,10 +4,15 @@ kernel and a host round trip per decision.
 
 A block is k steps, each under a device-side condition (``wp.capture_if`` on ``status[GO]``):
 a step runs only while every step before it in the block was sane.  Inside a step, the Verlet
-list's validity is decided on the device too (the right-hand side puts its rebuild under
-``wp.capture_if`` on the list's moved flag), and the step ends with :func:`close_step`, which
-counts it and, if the health check found a bad value or the rebuilt list overflowed its capacity,
-clears ``GO`` so that the rest of the block does nothing.  So the host reads five ints per block,
+list's validity is decided on the device too, and the step ends with :func:`close_step`, which
+counts it and, if the health check found a bad value, the list overflowed its capacity or went
+stale, clears ``GO`` so that the rest of the block does nothing.  Where a graph may build a hash
+grid inside a conditional body (:attr:`StepGraphs.grid_in_body`: Warp's CPU graphs), the
+right-hand side puts the list's rebuild under ``wp.capture_if`` on its moved flag.  A CUDA
+conditional body may not allocate memory, and the hash grid's radix sort does (its scratch is a
+graph allocation in Warp 1.19), so on a GPU the list's moved flag stops the block instead: that
+step is taken back and redone plainly (the rebuild runs from the host), and the cell sort runs
+between blocks.  So the host reads five ints per block,
 and after a failure the state is exactly the one a plain step-by-step run would have stopped at.
 
 Every pointer and scalar is baked into a graph, so one is kept per *arrangement*: the data
@@ -36,7 +41,12 @@ wp.set_module_options({"enable_backward": False})
 # status: [GO, STEPS (run in this block), FAULT, REBUILDS (of the list in this block), and KEPT:
 # the rebuilds of the steps before the last (those that stand when the last is taken back)]
 GO, STEPS, FAULT, REBUILDS, KEPT = 0, 1, 2, 3, 4
-HEALTH, OVERFLOW = 1, 2  # FAULT codes: the health check failed; the list overflowed its capacity
+# FAULT codes: the health check failed; the list overflowed its capacity; the list went stale
+# where it cannot be rebuilt inside the graph (the last two take the step back)
+HEALTH, OVERFLOW, STALE = 1, 2, 3
+# the clock's float64 entries (sphwarp.core.clock): t, the step's dt, the end time, and t before
+# the last step of a block (a step taken back returns to it exactly)
+T, DT, T_END, T_PREV = 0, 1, 2, 3
 
 
 @wp.kernel
@@ -53,15 +63,19 @@ def _close_step(
     bad: wp.array(dtype=int),
     n: int,
     overflow: wp.array(dtype=int),
+    stale: wp.array(dtype=int),
     status: wp.array(dtype=int),
     clock: wp.array(dtype=wp.float64),
 ):
     status[STEPS] = status[STEPS] + 1
-    clock[0] = clock[0] + clock[1]  # t += dt (sphwarp.core.clock)
+    clock[T_PREV] = clock[T]  # (a step taken back returns to this t exactly)
+    clock[T] = clock[T] + clock[DT]
     fault = int(0)
     for k in range(bad.shape[0]):
         if bad[k] < n:
             fault = HEALTH
+    if stale[0] != 0:
+        fault = STALE  # (set only where the list is not rebuilt inside the graph)
     if overflow[0] != 0:
         fault = OVERFLOW  # first: the step is taken back and redone with a larger list
     if fault != 0:
@@ -71,11 +85,14 @@ def _close_step(
         status[KEPT] = status[REBUILDS]
 
 
-def close_step(status: wp.array, bad: wp.array, n: int, overflow: wp.array, clock: wp.array) -> None:
+def close_step(
+    status: wp.array, bad: wp.array, n: int, overflow: wp.array, stale: wp.array, clock: wp.array
+) -> None:
     """The last launch of a step in a block: count it, advance the clock's t by its dt; stop the
     block on a bad state (``bad``: the health check's first bad particle per cause, ``n`` where
-    none) or an overflowed list."""
-    wp.launch(_close_step, 1, inputs=[bad, n, overflow, status, clock], device=status.device)
+    none), an overflowed list or a stale one (``stale``: the list's moved flag, cleared by every
+    rebuild)."""
+    wp.launch(_close_step, 1, inputs=[bad, n, overflow, stale, status, clock], device=status.device)
 
 
 def array_refs(obj) -> dict[str, wp.array]:
@@ -91,9 +108,12 @@ def arrangement(*objs) -> tuple:
 class StepGraphs:
     """Captured blocks by arrangement, at most ``capacity`` of them (the oldest is dropped)."""
 
-    def __init__(self, device, capacity: int = 8):
+    def __init__(self, device, capacity: int = 8, grid_in_body: bool | None = None):
         self.device = device
         self.capacity = capacity
+        # whether a step's conditional body may rebuild the hash grid and list (see the module's
+        # docstring): Warp's CPU graphs, not a CUDA graph
+        self.grid_in_body = device.is_cpu if grid_in_body is None else bool(grid_in_body)
         self.status = wp.zeros(5, dtype=int, device=device)
         self._graphs: OrderedDict = OrderedDict()
         self.captures = 0

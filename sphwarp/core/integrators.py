@@ -77,7 +77,7 @@ def coef_value(k: Coef, clock: wp.array(dtype=wp.float64)):
     return c
 
 
-def _coef(c, clock: wp.array) -> tuple[Coef, wp.array]:
+def _coef(c, clock: wp.array | None) -> tuple[Coef, wp.array | None]:
     """A host number or a device-dt :class:`Coefficient` as the kernels take it."""
     k = Coef()
     if isinstance(c, DeviceDt):
@@ -87,13 +87,6 @@ def _coef(c, clock: wp.array) -> tuple[Coef, wp.array]:
         return k, c.clock
     k.scale, k.power, k.index = float(c), 0, 0
     return k, clock
-
-
-def _no_clock(device) -> wp.array:
-    return _NO_CLOCK.setdefault(str(device), wp.zeros(1, dtype=wp.float64, device=device))
-
-
-_NO_CLOCK: dict[str, wp.array] = {}
 
 
 @cache
@@ -169,7 +162,9 @@ _DRIFT = {False: _drift_kernel(False), True: _drift_kernel(True)}
 def _launch_combination(kernel, out, arrays_and_coefs: list) -> None:
     """Launch ``kernel`` over ``out`` with arrays and coefficients in order (each coefficient a
     host number or a device-dt one), then the clock they read (one per launch)."""
-    clock = _no_clock(out.device)
+    # (no device-dt coefficient: a null array, never read; no allocation, which a CUDA graph's
+    # conditional body could not hold)
+    clock = None
     inputs = []
     for item in arrays_and_coefs:
         if isinstance(item, wp.array) or item is None:

@@ -15,8 +15,13 @@ import warp as wp
 from sphwarp import Simulation, SimulationError
 
 
-def _pair(scene: str, overrides: dict | None = None, **options):
-    return [Simulation.from_scene(scene, overrides, device="cpu", graphs=g, **options) for g in (True, False)]
+def _pair(scene: str, overrides: dict | None = None, grid_in_body: bool = True, **options):
+    """A simulation replaying blocks and one stepping plainly.  ``grid_in_body=False`` records
+    blocks as on a GPU: no grid built inside a step's conditional body, so a stale list stops
+    the block and the step is taken back, and cell sorts run between blocks."""
+    sims = [Simulation.from_scene(scene, overrides, device="cpu", graphs=g, **options) for g in (True, False)]
+    sims[0].graphs.grid_in_body = grid_in_body
+    return sims
 
 
 def _same(a: Simulation, b: Simulation) -> None:
@@ -30,6 +35,7 @@ def _same(a: Simulation, b: Simulation) -> None:
         assert a.nlist.builds == b.nlist.builds
 
 
+@pytest.mark.parametrize("grid_in_body", [True, False], ids=["cpu-graphs", "gpu-like"])
 @pytest.mark.parametrize(
     ("scene", "overrides", "steps"),
     [
@@ -38,8 +44,8 @@ def _same(a: Simulation, b: Simulation) -> None:
         ("rings", {"r_inner": 1.0, "r_outer": 1.6, "x_centre": 1.7, "dp": 0.1}, 150),
     ],
 )
-def test_replayed_steps_are_bit_identical(scene, overrides, steps):
-    graphed, plain = _pair(scene, overrides, threads=1)
+def test_replayed_steps_are_bit_identical(scene, overrides, steps, grid_in_body):
+    graphed, plain = _pair(scene, overrides, grid_in_body, threads=1)
     graphed.run(steps=steps)
     plain.run(steps=steps)
     _same(graphed, plain)
@@ -48,9 +54,11 @@ def test_replayed_steps_are_bit_identical(scene, overrides, steps):
     assert plain.graphs is None
 
 
-def test_lists_rebuilt_inside_blocks():
-    """A fast flow makes the list go stale inside replayed blocks: the device rebuilds it there."""
-    graphed, plain = _pair("lattice", {"nx": 12, "ny": 12, "eps": 0.2, "rho_init": 1.02})
+@pytest.mark.parametrize("grid_in_body", [True, False], ids=["cpu-graphs", "gpu-like"])
+def test_lists_rebuilt_inside_blocks(grid_in_body):
+    """A fast flow makes the list go stale inside replayed blocks: the device rebuilds it there,
+    or (as on a GPU) the stale step is taken back and redone plainly, at its own start time."""
+    graphed, plain = _pair("lattice", {"nx": 12, "ny": 12, "eps": 0.2, "rho_init": 1.02}, grid_in_body)
     rng = np.random.default_rng(4)
     v = 0.3 * rng.standard_normal((graphed.n, 2))
     for s in (graphed, plain):
@@ -59,6 +67,18 @@ def test_lists_rebuilt_inside_blocks():
     _same(graphed, plain)
     assert graphed.nlist.builds > 120 // graphed.sort_every + 2  # rebuilds beyond the sorts'
     assert graphed.graphs.steps > 60
+    assert (graphed.graphs.takebacks > 0) == (not grid_in_body)
+
+
+def test_cfl_blocks_taken_back_keep_their_time():
+    """A CFL-step scene with a rigid body (the box tank, coarse), recorded as on a GPU: the steps
+    taken back on a stale list return to their start time exactly (the clock's t before the
+    last step), so the replayed run matches the plain one bit for bit, t included."""
+    graphed, plain = _pair("box_tank", {"dp": 0.02}, grid_in_body=False)
+    for s in (graphed, plain):
+        s.run(steps=400)  # (the box's fall moves the list past its skin a few times)
+    _same(graphed, plain)
+    assert graphed.graphs.takebacks > 0 and graphed.graphs.steps > 300
 
 
 @pytest.mark.parametrize("integrator", [{}, {"integrator": "leapfrog"}, {"pc_evals": 1}])
@@ -94,3 +114,42 @@ def test_blow_up_in_a_replayed_step_is_reported_like_a_plain_one():
         messages.append(str(e.value))
     assert messages[0] == messages[1]
     _same(graphed, plain)  # both rolled back to the same last good state
+
+
+@pytest.mark.parametrize(
+    ("scene", "overrides"),
+    [
+        ("disk", {"noise": 0.3, "seed": 2}),
+        ("box_tank", {"dp": 0.02}),
+        ("rings", {"r_inner": 1.0, "r_outer": 1.6, "x_centre": 1.7, "dp": 0.1}),
+        ("sphere", {"dp": 0.025}),
+    ],
+)
+def test_blocks_allocate_nothing_while_recorded(scene, overrides, monkeypatch):
+    """A CUDA graph's conditional body may hold kernels, copies and fills, not allocations: a
+    block recorded as on a GPU asks the allocator for nothing (arrays made inside a step would
+    also be graph-owned memory).  Counted on the CPU's allocator, around each recording."""
+    sim = Simulation.from_scene(scene, overrides, device="cpu", threads=1)
+    sim.graphs.grid_in_body = False
+    allocator, recording, allocations = sim.device.get_allocator(), [False], []
+    alloc = allocator.allocate
+
+    def counted(size, *args, **kwargs):
+        if recording[0]:
+            allocations.append(size)
+        return alloc(size, *args, **kwargs)
+
+    capture = sim.graphs._capture
+
+    def recorded(*args, **kwargs):
+        recording[0] = True
+        try:
+            return capture(*args, **kwargs)
+        finally:
+            recording[0] = False
+
+    monkeypatch.setattr(allocator, "allocate", counted)
+    monkeypatch.setattr(sim.graphs, "_capture", recorded)
+    sim.run(steps=60)
+    assert sim.graphs.captures > 0 and sim.graphs.steps > 20
+    assert allocations == []
