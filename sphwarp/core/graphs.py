@@ -127,10 +127,13 @@ class StepGraphs:
         holders: Sequence,
         steps: Sequence[Callable[[], None]],
         prelude: Callable[[], None] | None = None,
+        opening: Callable[[], None] | None = None,
     ) -> np.ndarray | None:
         """Replay the block of ``key``, capturing it first if there is none: ``steps`` are
         callables each recording one step's launches, ``prelude`` (if given) records launches that
-        run before each step's condition is read (e.g. the CFL rule, which may stop the block).
+        run before each step's condition is read (e.g. the CFL rule, which may stop the block),
+        ``opening`` (if given) launches that run once, first, outside any conditional body (where
+        a CUDA graph may allocate: the cell sort and its list rebuild).
         Then exchange the arrays of ``holders`` (objects holding the state's arrays) as the steps
         that ran did.  Returns the status read back (:data:`GO`, :data:`STEPS`, :data:`FAULT`,
         :data:`REBUILDS`, :data:`KEPT`), or None, with nothing run, where the block cannot be
@@ -139,7 +142,7 @@ class StepGraphs:
         if entry is None:
             return None
         if not entry:
-            entry = self._capture(holders, steps, prelude)
+            entry = self._capture(holders, steps, prelude, opening)
             self._graphs[key] = entry
             if len(self._graphs) > self.capacity:
                 self._graphs.popitem(last=False)
@@ -157,12 +160,14 @@ class StepGraphs:
         self.steps += ran
         return status
 
-    def _capture(self, holders: Sequence, steps: Sequence[Callable[[], None]], prelude):
+    def _capture(self, holders: Sequence, steps: Sequence[Callable[[], None]], prelude, opening):
         before = [array_refs(h) for h in holders]
         afters = []
         wp.capture_begin(device=self.device)
         try:
             wp.launch(_open_block, 1, inputs=[self.status], device=self.device)
+            if opening is not None:
+                opening()
             for step in steps:
                 if prelude is not None:
                     prelude()

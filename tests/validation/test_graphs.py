@@ -52,6 +52,9 @@ def test_replayed_steps_are_bit_identical(scene, overrides, steps, grid_in_body)
     assert graphed.graphs.steps > steps // 2  # most steps were replayed, not stepped plainly
     assert graphed.graphs.replays < graphed.graphs.steps  # several steps per block
     assert plain.graphs is None
+    g = graphed.graphs
+    if not grid_in_body:  # the cell sorts ran in blocks: the plain steps are the first and the redone
+        assert steps - (g.steps - g.takebacks) <= g.takebacks + 1
 
 
 @pytest.mark.parametrize("grid_in_body", [True, False], ids=["cpu-graphs", "gpu-like"])
