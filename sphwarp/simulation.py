@@ -152,8 +152,8 @@ class Simulation:
         quiet.init()  # Warp without its greeting and missing-CUDA warning (sphwarp.core.quiet)
         self.device = wp.get_device(device or default_device())
         on_cpu = self.device.is_cpu
-        if sort_every is None:  # (a GPU's: a multiple of its 16-step blocks)
-            sort_every = 25 if on_cpu else 32
+        if sort_every is None:  # (a GPU's: the plain sort step, then two 16-step blocks)
+            sort_every = 25 if on_cpu else 33
         if memory_check:
             check_memory(config, str(self.device), None if on_cpu else self.device.free_memory)
         self.dim = config.dim
@@ -524,14 +524,10 @@ class Simulation:
         self.state.sort_by_cell(self.nlist.grid, 2.0 * self.h, self.derivatives_valid)
         self._update_body_maps()
         self._sorted_at = self.step_count
-        # the list's indices refer to the old order: rebuilt at the next evaluation, which in a
-        # block is the step's first (a conditional body's on Warp's CPU graphs; a GPU's opening)
-        if not in_block:
-            self.nlist.invalidate()
-        elif self.graphs.grid_in_body:
+        if in_block:  # the list's indices refer to the old order: rebuilt at the next evaluation
             self.nlist.mark_stale()
         else:
-            self.nlist.refill(self.state.x, 2.0 * self.h, self.graphs.status, REBUILDS)
+            self.nlist.invalidate()
 
     def step(self, n: int = 1, dt: float | None = None) -> None:
         """Advance ``n`` steps (of ``dt``, default :meth:`stable_dt`)."""
@@ -595,14 +591,16 @@ class Simulation:
             or nl.tolerance2(2.0 * self.h) is None
         ):
             return 0
-        # a power of two that divides the step's offset from the last sort: so blocks fall on the
-        # same offsets after every sort, and few distinct blocks are ever captured
+        # a power of two that divides the step's offset from the last sort (from the step after
+        # it where the sort is a plain step: a GPU's): so blocks fall on the same offsets after
+        # every sort, and few distinct blocks are ever captured
         offset = self.step_count % self.sort_every if self.sort_every else self.step_count
         k = min(n, self.block_steps)
         if self.sort_every:
             k = min(k, self.sort_every - offset)
+        phase = offset - 1 if self.sort_every and not self.graphs.grid_in_graph else offset
         k = 1 << (k.bit_length() - 1)
-        while offset % k:
+        while phase % k:
             k //= 2
         return k
 
@@ -612,11 +610,7 @@ class Simulation:
         ``t_end`` reached)."""
         k = self._block_length(n, dt)
         redo, self._redo_plainly = self._redo_plainly, False  # (a step just taken back)
-        carries = self.integrator.evals == 1  # (the integrators that reuse derivatives across steps)
-        in_body = self.graphs is not None and self.graphs.grid_in_body
-        # a GPU block sorts in its opening, rebuilding the list at the step's start: where the
-        # plain step's first evaluation rebuilds it, unless that is at a predicted state
-        if k == 0 or redo or (sort and carries and not in_body):
+        if k == 0 or redo or (sort and not self.graphs.grid_in_graph):  # (a sort builds a grid)
             return 0
         c, rhs, nl, graphs = self.config, self.rhs, self.nlist, self.graphs
         fixed = c.dt is not None
@@ -624,6 +618,7 @@ class Simulation:
         tol = _end_tolerance(t_end)
         status = graphs.status
         valid = [self.derivatives_valid]  # the derivatives' validity before each recorded step
+        carries = self.integrator.evals == 1  # (the integrators that reuse derivatives across steps)
         holders = [self.state] + ([self.rigid] if self.rigid is not None else [])
         key = (arrangement(*holders, nl, rhs.rows), k, valid[0], c.dt, self.h, self.dp, self.eps)
         key += (rhs.phys.kernel,)  # (set_remedy: the kernel's variant is recorded in the graph)
@@ -643,7 +638,7 @@ class Simulation:
         def record(step: Callable[[], None]) -> Callable[[], None]:
             def recorded() -> None:
                 rhs.capturing, rhs.split.capturing = status, True
-                rhs.rebuild_in_block = graphs.grid_in_body
+                rhs.rebuild_in_block = graphs.grid_in_graph
                 try:
                     step()
                 finally:
@@ -655,22 +650,16 @@ class Simulation:
             self._sort(in_block=True)
             one_step()
 
-        opening = None
-        if sort and not in_body:
-            opening = record(lambda: self._sort(in_block=True))
-        first = sort_and_step if sort and in_body else one_step
-        steps = [record(first)] + [record(one_step)] * (k - 1)
+        steps = [record(sort_and_step if sort else one_step)] + [record(one_step)] * (k - 1)
         prelude = None if fixed else (lambda: self._cfl_step(tol, status))
         self.clock.set(self.t, float(c.dt) if fixed else 0.0, t_end)
         start, sorted_at = self.step_count, self._sorted_at
-        result = graphs.run(key, holders, steps, prelude, opening)
+        result = graphs.run(key, holders, steps, prelude)
         # (recording ran nothing: whether the sort ran is whether the block's first step did)
         self._sorted_at = start if sort and result is not None and result[STEPS] else sorted_at
         if result is None:
             return 0
         ran, fault = int(result[STEPS]), int(result[FAULT])
-        if opening is not None and ran == 0:  # (the host found t_end not reached, as the device does)
-            raise RuntimeError("a block's opening sort ran without its first step")
         takeback = fault in (OVERFLOW, STALE)
         nl.builds += int(result[KEPT if takeback else REBUILDS])
         t_prev = self.t

@@ -44,6 +44,7 @@ def compare(scene: str, device: str, steps: int) -> dict:
         np.array_equal(f(a), f(b))
         for f in (Simulation.positions, Simulation.velocities, Simulation.densities)
     )
+    replay_s, replay_k = a.graphs.replay_cost() if a.graphs.captures else (float("nan"), 0)
     return {
         "scene": scene,
         "n": a.n,
@@ -55,7 +56,11 @@ def compare(scene: str, device: str, steps: int) -> dict:
         "steps_in_blocks": a.graphs.steps,
         "blocks": a.graphs.replays,
         "captures": a.graphs.captures,
+        "takebacks": a.graphs.takebacks,
         "steps": a.step_count,
+        # the device's own time per step: the longest block replayed bare (graphs.replay_cost)
+        "ms_per_step_replay_only": round(1e3 * replay_s, 5),
+        "replay_block_steps": replay_k,
     }
 
 

@@ -128,7 +128,7 @@ class RightHandSide:
         # while a block of steps is recorded into a graph: the block's status array
         # (sphwarp.core.graphs), where list rebuilds are counted; no host reads then
         self.capturing: wp.array | None = None
-        # whether such a block may rebuild the list itself (StepGraphs.grid_in_body, set with
+        # whether such a block may rebuild the list itself (StepGraphs.grid_in_graph, set with
         # capturing); if not, a moved flag stops the block and the step is redone plainly
         self.rebuild_in_block = True
         self._body_a = rigid.A0 if rigid is not None else None  # see evaluate

@@ -7,12 +7,15 @@ a step runs only while every step before it in the block was sane.  Inside a ste
 list's validity is decided on the device too, and the step ends with :func:`close_step`, which
 counts it and, if the health check found a bad value, the list overflowed its capacity or went
 stale, clears ``GO`` so that the rest of the block does nothing.  Where a graph may build a hash
-grid inside a conditional body (:attr:`StepGraphs.grid_in_body`: Warp's CPU graphs), the
-right-hand side puts the list's rebuild under ``wp.capture_if`` on its moved flag.  A CUDA
-conditional body may not allocate memory, and the hash grid's radix sort does (its scratch is a
-graph allocation in Warp 1.19), so on a GPU the list's moved flag stops the block instead: that
-step is taken back and redone plainly (the rebuild runs from the host), and the cell sort runs
-between blocks.  So the host reads five ints per block,
+grid (:attr:`StepGraphs.grid_in_graph`: Warp's CPU graphs, which record each build with its own
+grid and width), the right-hand side puts the list's rebuild under ``wp.capture_if`` on its
+moved flag.  A CUDA graph may not: in a conditional body the grid's radix sort makes a graph
+allocation, which CUDA refuses there, and anywhere in a CUDA graph a build's descriptor update
+is a copy from one static host struct shared by every grid (Warp 1.19's
+``hash_grid_update_device``), so a replay would copy whatever grid was built last on the host,
+another simulation's included.  So on a GPU the list's moved flag stops the block instead: that
+step is taken back and redone plainly (the rebuild runs from the host), and the cell sort is a
+plain step between blocks.  So the host reads five ints per block,
 and after a failure the state is exactly the one a plain step-by-step run would have stopped at.
 
 Every pointer and scalar is baked into a graph, so one is kept per *arrangement*: the data
@@ -28,6 +31,8 @@ such an arrangement is remembered and stepped the plain way).
 
 from __future__ import annotations
 
+import math
+import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Sequence
 
@@ -108,12 +113,12 @@ def arrangement(*objs) -> tuple:
 class StepGraphs:
     """Captured blocks by arrangement, at most ``capacity`` of them (the oldest is dropped)."""
 
-    def __init__(self, device, capacity: int = 8, grid_in_body: bool | None = None):
+    def __init__(self, device, capacity: int = 8, grid_in_graph: bool | None = None):
         self.device = device
         self.capacity = capacity
-        # whether a step's conditional body may rebuild the hash grid and list (see the module's
-        # docstring): Warp's CPU graphs, not a CUDA graph
-        self.grid_in_body = device.is_cpu if grid_in_body is None else bool(grid_in_body)
+        # whether a graph may build a hash grid (see the module's docstring): Warp's CPU graphs,
+        # not a CUDA graph
+        self.grid_in_graph = device.is_cpu if grid_in_graph is None else bool(grid_in_graph)
         self.status = wp.zeros(5, dtype=int, device=device)
         self._graphs: OrderedDict = OrderedDict()
         self.captures = 0
@@ -127,13 +132,10 @@ class StepGraphs:
         holders: Sequence,
         steps: Sequence[Callable[[], None]],
         prelude: Callable[[], None] | None = None,
-        opening: Callable[[], None] | None = None,
     ) -> np.ndarray | None:
         """Replay the block of ``key``, capturing it first if there is none: ``steps`` are
         callables each recording one step's launches, ``prelude`` (if given) records launches that
-        run before each step's condition is read (e.g. the CFL rule, which may stop the block),
-        ``opening`` (if given) launches that run once, first, outside any conditional body (where
-        a CUDA graph may allocate: the cell sort and its list rebuild).
+        run before each step's condition is read (e.g. the CFL rule, which may stop the block).
         Then exchange the arrays of ``holders`` (objects holding the state's arrays) as the steps
         that ran did.  Returns the status read back (:data:`GO`, :data:`STEPS`, :data:`FAULT`,
         :data:`REBUILDS`, :data:`KEPT`), or None, with nothing run, where the block cannot be
@@ -142,7 +144,7 @@ class StepGraphs:
         if entry is None:
             return None
         if not entry:
-            entry = self._capture(holders, steps, prelude, opening)
+            entry = self._capture(holders, steps, prelude)
             self._graphs[key] = entry
             if len(self._graphs) > self.capacity:
                 self._graphs.popitem(last=False)
@@ -160,14 +162,31 @@ class StepGraphs:
         self.steps += ran
         return status
 
-    def _capture(self, holders: Sequence, steps: Sequence[Callable[[], None]], prelude, opening):
+    def replay_cost(self, repeats: int = 20) -> tuple[float, int]:
+        """For benchmarks: (seconds per step, steps) of the longest captured block replayed
+        ``repeats`` times back to back, each replay synchronised, with no host bookkeeping: the
+        device's own time per step.  The simulation's arrays are left as the replays leave them
+        (not a state the simulation knows): use it last."""
+        blocks = [(len(e[1]), e[0]) for e in self._graphs.values() if e]
+        if not blocks:
+            return math.nan, 0
+        k, graph = max(blocks, key=lambda b: b[0])
+        steps, seconds = 0, 0.0
+        for _ in range(repeats):
+            wp.synchronize_device(self.device)
+            t0 = time.perf_counter()
+            wp.capture_launch(graph)
+            wp.synchronize_device(self.device)
+            seconds += time.perf_counter() - t0
+            steps += int(self.status.numpy()[STEPS])
+        return seconds / max(steps, 1), k
+
+    def _capture(self, holders: Sequence, steps: Sequence[Callable[[], None]], prelude):
         before = [array_refs(h) for h in holders]
         afters = []
         wp.capture_begin(device=self.device)
         try:
             wp.launch(_open_block, 1, inputs=[self.status], device=self.device)
-            if opening is not None:
-                opening()
             for step in steps:
                 if prelude is not None:
                     prelude()

@@ -305,21 +305,18 @@ class NeighborList:
         so the next :meth:`rebuild_if_moved` rebuilds it (a kernel: it is part of the graph)."""
         wp.launch(_raise_flag, 1, inputs=[self.moved_flag], device=self.device)
 
-    def refill(self, x: wp.array, support: float, counter: wp.array, slot: int) -> None:
-        """Inside a captured graph: rebuild the list at its capacity, counting the rebuild in
-        ``counter[slot]``; one that does not fit sets ``overflow`` (the caller then takes the
-        step back)."""
-        if support * (1.0 + self.skin) != self.radius:
-            raise ValueError("a captured rebuild keeps the list's radius")
-        self._fill(x, self.radius)
-        wp.launch(_increment, 1, inputs=[counter, slot], device=self.device)
-
     def rebuild_if_moved(self, x: wp.array, support: float, counter: wp.array, slot: int) -> None:
-        """Inside a captured graph: :meth:`refill` if the last check set the moved flag (a
-        device-side condition)."""
+        """Inside a captured graph: rebuild the list at its capacity if the last check set the
+        moved flag (a device-side condition), counting the rebuild in ``counter[slot]``; one that
+        does not fit sets ``overflow`` (the caller then takes the step back)."""
+
+        def rebuild() -> None:
+            self._fill(x, self.radius)
+            wp.launch(_increment, 1, inputs=[counter, slot], device=self.device)
+
         if support * (1.0 + self.skin) != self.radius:
             raise ValueError("a captured rebuild keeps the list's radius")
-        wp.capture_if(self.moved_flag, on_true=lambda: self.refill(x, support, counter, slot))
+        wp.capture_if(self.moved_flag, on_true=rebuild)
 
     def tolerance2(self, support: float) -> float | None:
         """Squared displacement the list tolerates for ``support``; None if it must be rebuilt."""

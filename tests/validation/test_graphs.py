@@ -15,12 +15,12 @@ import warp as wp
 from sphwarp import Simulation, SimulationError
 
 
-def _pair(scene: str, overrides: dict | None = None, grid_in_body: bool = True, **options):
-    """A simulation replaying blocks and one stepping plainly.  ``grid_in_body=False`` records
-    blocks as on a GPU: no grid built inside a step's conditional body, so a stale list stops
-    the block and the step is taken back, and cell sorts run between blocks."""
+def _pair(scene: str, overrides: dict | None = None, grid_in_graph: bool = True, **options):
+    """A simulation replaying blocks and one stepping plainly.  ``grid_in_graph=False`` records
+    blocks as on a GPU: no grid built inside a graph, so a stale list stops the block and the
+    step is taken back, and cell sorts are plain steps between blocks."""
     sims = [Simulation.from_scene(scene, overrides, device="cpu", graphs=g, **options) for g in (True, False)]
-    sims[0].graphs.grid_in_body = grid_in_body
+    sims[0].graphs.grid_in_graph = grid_in_graph
     return sims
 
 
@@ -35,7 +35,7 @@ def _same(a: Simulation, b: Simulation) -> None:
         assert a.nlist.builds == b.nlist.builds
 
 
-@pytest.mark.parametrize("grid_in_body", [True, False], ids=["cpu-graphs", "gpu-like"])
+@pytest.mark.parametrize("grid_in_graph", [True, False], ids=["cpu-graphs", "gpu-like"])
 @pytest.mark.parametrize(
     ("scene", "overrides", "steps"),
     [
@@ -44,8 +44,8 @@ def _same(a: Simulation, b: Simulation) -> None:
         ("rings", {"r_inner": 1.0, "r_outer": 1.6, "x_centre": 1.7, "dp": 0.1}, 150),
     ],
 )
-def test_replayed_steps_are_bit_identical(scene, overrides, steps, grid_in_body):
-    graphed, plain = _pair(scene, overrides, grid_in_body, threads=1)
+def test_replayed_steps_are_bit_identical(scene, overrides, steps, grid_in_graph):
+    graphed, plain = _pair(scene, overrides, grid_in_graph, threads=1)
     graphed.run(steps=steps)
     plain.run(steps=steps)
     _same(graphed, plain)
@@ -53,15 +53,16 @@ def test_replayed_steps_are_bit_identical(scene, overrides, steps, grid_in_body)
     assert graphed.graphs.replays < graphed.graphs.steps  # several steps per block
     assert plain.graphs is None
     g = graphed.graphs
-    if not grid_in_body:  # the cell sorts ran in blocks: the plain steps are the first and the redone
-        assert steps - (g.steps - g.takebacks) <= g.takebacks + 1
+    if not grid_in_graph:  # the plain steps: the first, the cell sorts and the steps redone
+        sorts = -(-steps // graphed.sort_every)
+        assert steps - (g.steps - g.takebacks) <= 1 + sorts + g.takebacks
 
 
-@pytest.mark.parametrize("grid_in_body", [True, False], ids=["cpu-graphs", "gpu-like"])
-def test_lists_rebuilt_inside_blocks(grid_in_body):
+@pytest.mark.parametrize("grid_in_graph", [True, False], ids=["cpu-graphs", "gpu-like"])
+def test_lists_rebuilt_inside_blocks(grid_in_graph):
     """A fast flow makes the list go stale inside replayed blocks: the device rebuilds it there,
     or (as on a GPU) the stale step is taken back and redone plainly, at its own start time."""
-    graphed, plain = _pair("lattice", {"nx": 12, "ny": 12, "eps": 0.2, "rho_init": 1.02}, grid_in_body)
+    graphed, plain = _pair("lattice", {"nx": 12, "ny": 12, "eps": 0.2, "rho_init": 1.02}, grid_in_graph)
     rng = np.random.default_rng(4)
     v = 0.3 * rng.standard_normal((graphed.n, 2))
     for s in (graphed, plain):
@@ -70,14 +71,14 @@ def test_lists_rebuilt_inside_blocks(grid_in_body):
     _same(graphed, plain)
     assert graphed.nlist.builds > 120 // graphed.sort_every + 2  # rebuilds beyond the sorts'
     assert graphed.graphs.steps > 60
-    assert (graphed.graphs.takebacks > 0) == (not grid_in_body)
+    assert (graphed.graphs.takebacks > 0) == (not grid_in_graph)
 
 
 def test_cfl_blocks_taken_back_keep_their_time():
     """A CFL-step scene with a rigid body (the box tank, coarse), recorded as on a GPU: the steps
     taken back on a stale list return to their start time exactly (the clock's t before the
     last step), so the replayed run matches the plain one bit for bit, t included."""
-    graphed, plain = _pair("box_tank", {"dp": 0.02}, grid_in_body=False)
+    graphed, plain = _pair("box_tank", {"dp": 0.02}, grid_in_graph=False)
     for s in (graphed, plain):
         s.run(steps=400)  # (the box's fall moves the list past its skin a few times)
     _same(graphed, plain)
@@ -133,7 +134,7 @@ def test_blocks_allocate_nothing_while_recorded(scene, overrides, monkeypatch):
     block recorded as on a GPU asks the allocator for nothing (arrays made inside a step would
     also be graph-owned memory).  Counted on the CPU's allocator, around each recording."""
     sim = Simulation.from_scene(scene, overrides, device="cpu", threads=1)
-    sim.graphs.grid_in_body = False
+    sim.graphs.grid_in_graph = False
     allocator, recording, allocations = sim.device.get_allocator(), [False], []
     alloc = allocator.allocate
 
