@@ -16,6 +16,7 @@
 #   dam      `sphwarp check dam_break` at H/dp = 160 (adami and dynamic walls) and 320 (adami), and
 #            `sphwarp check martin_moyce` at 160 and 320 (dynamic)
 #   remedies ms per step of every remedy of tools/remedies_table.py on the disk lattice at 1M
+#   kernels  each kernel's device time per plain step of the small scenes (tools/gpu_step_kernels.py)
 # Writes to $OUT (default out/device) one text file per part.
 set -uo pipefail
 source "$(dirname "$0")/with_warp.sh"
@@ -79,6 +80,9 @@ for name, (keys, _) in REMEDIES.items():
     print(json.dumps({"remedy": name, "n": r["n"], "ms_per_step": round(r["ms_per_step"], 4)}), flush=True)
 PY
             ;;
+        kernels)
+            python3 tools/gpu_step_kernels.py --device cuda:0 ${SCENES:+--scenes ${SCENES#--scenes }} 2>&1 \
+                | grep -v "^Warp" | tee "$out/kernels.txt" ;;
         *) echo "device_check.sh: unknown part $p" ;;
     esac
 done

@@ -85,13 +85,17 @@ def _accelerations(
     out: wp.array(dtype=wp.vec3d),
 ):
     """out[b] = (F_x / M + g_x, F_y / M + g_y, tau / I), zero on a held degree of freedom: from
-    the fluid's (and walls') force F and torque tau on body b."""
-    b = wp.tid()
+    the fluid's (and walls') force F and torque tau on body b.
+
+    One block of threads per body (``wp.launch_tiled``): each thread sums every block_dim-th of
+    the body's particles, the block adds the threads' sums (a fixed tree: the same bits every
+    run).  One thread per block (the CPU's) is the plain loop over the body's particles."""
+    b, lane = wp.tid()
     qb = q[b]
     fx = wp.float64(0.0)
     fy = wp.float64(0.0)
     tau = wp.float64(0.0)
-    for j in range(start[b], start[b + 1]):
+    for j in range(start[b] + lane, start[b + 1], wp.block_dim()):
         k = slot[j]
         f = m[k] * acc[k]
         gx = wp.float64(f[0])
@@ -101,8 +105,12 @@ def _accelerations(
         fx += gx
         fy += gy
         tau += rx * gy - ry * gx
-    a = wp.vec3d(fx / mass[b] + g[0], fy / mass[b] + g[1], tau / inertia[b])
-    out[b] = wp.cw_mul(a, free[b])
+    fx = wp.tile_sum(wp.tile(fx))[0]
+    fy = wp.tile_sum(wp.tile(fy))[0]
+    tau = wp.tile_sum(wp.tile(tau))[0]
+    if lane == 0:
+        a = wp.vec3d(fx / mass[b] + g[0], fy / mass[b] + g[1], tau / inertia[b])
+        out[b] = wp.cw_mul(a, free[b])
 
 
 def box_bottom(y, angle, half_size) -> np.ndarray:
@@ -184,7 +192,10 @@ class RigidBodies:
         """out = (F/M + g, tau/I) per body from the particles' pair accelerations ``acc``, with the
         lever arms from the current pose (which ``RightHandSide.evaluate`` puts the particles on first)."""
         inputs = [self.start, self.slot, x, m, acc, self.q, self.mass, self.inertia, self.g, self.free, out]
-        wp.launch(_accelerations, self.count, inputs=inputs, device=self.device)
+        # a GPU's block per body: the sum over its few hundred particles was one thread's serial
+        # loop (59 us of a small scene's step on an H100)
+        block = 1 if self.device.is_cpu else 128
+        wp.launch_tiled(_accelerations, dim=[self.count], inputs=inputs, block_dim=block, device=self.device)
 
     def swap(self) -> None:
         self.A0, self.A = self.A, self.A0
