@@ -41,6 +41,14 @@ def buchner_setup(column_width: float, tank_length: float) -> bool:
     return abs(column_width - 2.0) < 1e-9 and abs(tank_length - 5.366) < 1e-9
 
 
+def device_name(sim: Simulation) -> str:
+    """The device a run used, as a file should name it: the GPU's name (``NVIDIA H100 80GB HBM3``)
+    or ``cpu (<its model>)``."""
+    from sphwarp.experiments.bench import _cpu_name  # (bench's own helper; imported only here)
+
+    return sim.device.name if sim.device.is_cuda else f"cpu ({_cpu_name()})"
+
+
 def dam_break(
     overrides: dict | None = None,
     device: str | None = None,
@@ -50,7 +58,9 @@ def dam_break(
 ) -> dict:
     """Run a scene of the dam-break builder (``dam_break``, ``martin_moyce``) to t_end sampling
     every :data:`SAMPLE` in t sqrt(g/H): the front x(t) and P1's pressure; their measures against
-    the experiments (``out``: also an HDF5 run file, a frame each 0.1 in t sqrt(g/H))."""
+    the experiments (``out``: also an HDF5 run file, a frame each 0.1 in t sqrt(g/H)). Each run
+    records its device and, in Buchner's set-up, P1's height and extent (``probe_y``,
+    ``probe_size``, / H)."""
     sim = runner.simulation(scene, overrides, device)
     c = sim.config
     H, g = c.height, abs(c.g[1])
@@ -83,6 +93,9 @@ def dam_break(
     res: dict = {"eps": c.eps, "resolution": c.resolution, "wall": c.wall, "dp": c.dp, "n": sim.n}
     res.update(scene=scene, column_width=c.column_width, tank_length=c.tank_length)
     res["steps"] = sim.step_count
+    res["device"] = device_name(sim)
+    if buchner_setup(c.column_width, c.tank_length):  # what P1 measured: its centre and extent / H
+        res.update(probe_y=c.probe_y, probe_size=c.probe_size)
     res.update(wall_s=wall, ms_per_step=1e3 * wall / max(sim.step_count, 1))
     x = sim.positions()
     fluid = body == 0

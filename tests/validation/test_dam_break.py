@@ -31,6 +31,7 @@ def test_coarse_dam_break_against_experiment(coarse, report):
     report["dam_break H/dp=20 P1 arrival - Buchner's (t sqrt(g/H))"] = r["d_arrival"]
     assert r["escaped"] == 0
     assert r["front_monotone"] == 1
+    assert r["device"].startswith("cpu") and (r["probe_y"], r["probe_size"]) == (0.2, 0.014)  # recorded
     assert r["front_points"] >= 2  # the reference's points before the wall (T = 0.83, 1.22, 2.0)
     assert r["front_err_max"] < 0.15
     assert abs(r["p1_arrival"] - ref["p1_arrival"]) < 0.2
@@ -77,5 +78,6 @@ def test_martin_moyce_column_in_their_scaling():
     assert np.allclose(np.array(s["T_mm"]), 2.0 * np.array(s["tau"]), rtol=1e-12)
     assert abs(s["front_Z"][0] - (1.0 - 0.5 / 5.0)) < 1e-6  # the last fluid column's centre: a - dp/2
     assert r["front_monotone"] == 1 and r["escaped"] == 0
+    assert "probe_y" not in r and r["device"].startswith("cpu")  # no sensor in their tank
     assert r["front_points"] == 2  # T reaches 2 x 0.2 sqrt(9.81 / 0.6) = 1.62: their points at 0.83, 1.22
     assert not any(k.startswith(("p1_", "d_")) for k in r)
