@@ -40,7 +40,7 @@ import warp as wp
 
 from sphwarp.experiments import numpy_baseline as baseline
 from sphwarp.experiments import runner
-from sphwarp.experiments.output import pyplot
+from sphwarp.experiments.output import cpu_name, pyplot
 
 CASES = ("disk", "rings", "sphere")
 DEFAULT_CASES = ("disk", "rings")  # without --cases
@@ -319,17 +319,6 @@ def check_targets(rows: list[dict]) -> list[dict]:
     return out
 
 
-def _cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def _git_commit() -> str | None:
     """The commit of this source tree (``-dirty`` with uncommitted changes to tracked files), or
     ``SPHWARP_GIT_COMMIT`` where it is set or the tree is no git checkout of its own (a copy)."""
@@ -356,8 +345,8 @@ def run_info(device: str) -> dict:
     dev = wp.get_device(device)
     return {
         "device": str(dev),
-        "device_name": dev.name if dev.is_cuda else _cpu_name(),
-        "cpu_name": _cpu_name(),
+        "device_name": dev.name if dev.is_cuda else cpu_name(),
+        "cpu_name": cpu_name(),
         "cpu_threads": os.cpu_count(),
         "warp_version": wp.__version__,
         "python": platform.python_version(),

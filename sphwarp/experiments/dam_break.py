@@ -13,6 +13,7 @@ import numpy as np
 
 from sphwarp.analysis import dam_break as db
 from sphwarp.experiments import runner
+from sphwarp.experiments.output import device_name
 from sphwarp.scenes.dam_break import tank
 from sphwarp.simulation import Simulation
 
@@ -39,14 +40,6 @@ def experiment() -> dict:
 def buchner_setup(column_width: float, tank_length: float) -> bool:
     """Whether the tank is Buchner's (column 2H x H, tank 5.366 H): his P1 applies only there."""
     return abs(column_width - 2.0) < 1e-9 and abs(tank_length - 5.366) < 1e-9
-
-
-def device_name(sim: Simulation) -> str:
-    """The device a run used, as a file should name it: the GPU's name (``NVIDIA H100 80GB HBM3``)
-    or ``cpu (<its model>)``."""
-    from sphwarp.experiments.bench import _cpu_name  # (bench's own helper; imported only here)
-
-    return sim.device.name if sim.device.is_cuda else f"cpu ({_cpu_name()})"
 
 
 def dam_break(
@@ -93,7 +86,7 @@ def dam_break(
     res: dict = {"eps": c.eps, "resolution": c.resolution, "wall": c.wall, "dp": c.dp, "n": sim.n}
     res.update(scene=scene, column_width=c.column_width, tank_length=c.tank_length)
     res["steps"] = sim.step_count
-    res["device"] = device_name(sim)
+    res["device"] = device_name(sim.device)
     if buchner_setup(c.column_width, c.tank_length):  # what P1 measured: its centre and extent / H
         res.update(probe_y=c.probe_y, probe_size=c.probe_size)
     res.update(wall_s=wall, ms_per_step=1e3 * wall / max(sim.step_count, 1))

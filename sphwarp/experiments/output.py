@@ -5,7 +5,26 @@ from __future__ import annotations
 
 import csv
 import json
+import platform
 from pathlib import Path
+
+
+def cpu_name() -> str:
+    """The CPU's model name (Linux's /proc/cpuinfo; else what the platform says)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def device_name(device) -> str:
+    """A Warp device as an output file names it: the GPU's name (``NVIDIA H100 80GB HBM3``) or
+    ``cpu (<its model>)``."""
+    return device.name if device.is_cuda else f"cpu ({cpu_name()})"
 
 
 def cell(v, spec: str = ".4g", int_spec: str | None = None) -> str:
