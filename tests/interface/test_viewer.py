@@ -162,6 +162,11 @@ def test_page_loads_particles_drawn_t_advances_tabs(browser, viewer_of, report):
     # a second tab sees the same run; closing both leaves the simulation running
     page2 = open_page(browser, v.url)
     wait_for(lambda: readout(page2, "t") and float(readout(page2, "t")) > t1, what="t in the second tab")
+    # from t = 0 again, playing: the disk in tension sheds a particle past its domain near
+    # t = 7.7 (step ~7400), which a fast machine reaches by now, and a blow-up pauses the run
+    v.reset()
+    wait_for(lambda: v.error is None and v.sim.t < 1.0, what="the reset")
+    v.set_playing(True)  # (after a blow-up only Reset continues, then Play)
     page.close()
     page2.close()
     s = v.sim.step_count
