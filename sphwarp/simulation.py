@@ -622,7 +622,7 @@ class Simulation:
         holders = [self.state] + ([self.rigid] if self.rigid is not None else [])
         key = (arrangement(*holders, nl, rhs.rows), k, valid[0], c.dt, self.h, self.dp, self.eps)
         key += (rhs.phys.kernel,)  # (set_remedy: the kernel's variant is recorded in the graph)
-        key += (nl.capacity, self.check_every, tol, sort)
+        key += (nl.capacity, self.check_every, tol, sort, graphs.grid_in_graph)
 
         def one_step() -> None:
             valid.append(self.integrator.step(self.system, h, valid[-1]))
@@ -643,6 +643,7 @@ class Simulation:
                     step()
                 finally:
                     rhs.capturing, rhs.split.capturing = None, False
+                    rhs.rebuild_in_block = True
 
             return recorded
 
@@ -677,6 +678,9 @@ class Simulation:
             # or went stale where the graph cannot rebuild it: nothing rebuilt it then, so it
             # stands, and the plain step checks and rebuilds it where a plain run would
             self.rollback(t_prev, keep_list=fault == STALE)
+            # the start derivatives are as valid as before that step: if it evaluated them itself
+            # (on a list it then found stale or overflowing), the redo evaluates them afresh
+            self.derivatives_valid = valid[0] if ran == 1 else carries
             self._redo_plainly = ran > 1  # (none left in this block: the caller steps plainly now)
             graphs.takebacks += 1
             return ran - 1

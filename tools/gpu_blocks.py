@@ -44,7 +44,8 @@ def compare(scene: str, device: str, steps: int) -> dict:
         np.array_equal(f(a), f(b))
         for f in (Simulation.positions, Simulation.velocities, Simulation.densities)
     )
-    replay_s, replay_k = a.graphs.replay_cost() if a.graphs.captures else (float("nan"), 0)
+    clear = a.nlist.moved_flag.zero_  # (a stale list would stop each replay after one step)
+    replay_s, replay_k = a.graphs.replay_cost(before=clear) if a.graphs.captures else (float("nan"), 0)
     return {
         "scene": scene,
         "n": a.n,

@@ -162,17 +162,22 @@ class StepGraphs:
         self.steps += ran
         return status
 
-    def replay_cost(self, repeats: int = 20) -> tuple[float, int]:
+    def replay_cost(self, repeats: int = 20, before: Callable[[], None] | None = None) -> tuple[float, int]:
         """For benchmarks: (seconds per step, steps) of the longest captured block replayed
         ``repeats`` times back to back, each replay synchronised, with no host bookkeeping: the
-        device's own time per step.  The simulation's arrays are left as the replays leave them
-        (not a state the simulation knows): use it last."""
+        device's own time per step (``before``, if given, runs before each replay, e.g. to clear
+        the list's moved flag, which would otherwise stop every replay after its first step).  A
+        replay stopped early still pays for its skipped steps' conditional nodes: an upper bound.
+        The simulation's arrays are left as the replays leave them (not a state the simulation
+        knows): use it last."""
         blocks = [(len(e[1]), e[0]) for e in self._graphs.values() if e]
         if not blocks:
             return math.nan, 0
         k, graph = max(blocks, key=lambda b: b[0])
         steps, seconds = 0, 0.0
         for _ in range(repeats):
+            if before is not None:
+                before()
             wp.synchronize_device(self.device)
             t0 = time.perf_counter()
             wp.capture_launch(graph)

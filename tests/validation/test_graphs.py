@@ -31,7 +31,9 @@ def _same(a: Simulation, b: Simulation) -> None:
     if a.config.solid:
         np.testing.assert_array_equal(a.stresses(), b.stresses())
     assert a.t == b.t and a.step_count == b.step_count
-    if not a.graphs.takebacks:  # a redone step rebuilds its list at its start: one build more
+    # (a step redone after an overflow rebuilds its list at its start: one build more; a stale
+    # list's redo rebuilds where the plain step does)
+    if not a.graphs.takebacks or not a.graphs.grid_in_graph:
         assert a.nlist.builds == b.nlist.builds
 
 
@@ -109,8 +111,29 @@ def test_an_overflowing_list_takes_the_step_back(integrator):
         np.testing.assert_array_equal(f(graphed), f(plain))
 
 
-def test_blow_up_in_a_replayed_step_is_reported_like_a_plain_one():
-    graphed, plain = _pair("disk", {"dt": 0.05})
+def test_taken_back_steps_evaluate_their_start_derivatives_afresh():
+    """An integrator that carries derivatives (leapfrog), whose derivatives are invalidated
+    between steps (set_eps, as the viewer does), recorded as on a GPU: a block's first step
+    evaluates its start derivatives itself; where that step is taken back on a stale list, the
+    redo must evaluate them again (with the rebuilt list), not reuse the stale-list ones."""
+    ov = {"nx": 12, "ny": 12, "eps": 0.2, "rho_init": 1.02, "integrator": "leapfrog"}
+    graphed, plain = _pair("lattice", ov, grid_in_graph=False, threads=1)
+    v = 0.3 * np.random.default_rng(4).standard_normal((graphed.n, 2))
+    for s in (graphed, plain):
+        s.set_state(v=v)
+        s.step(3)
+    for _ in range(80):  # (every step: a stale-list F0 shows for a few steps, then rounds away)
+        for s in (graphed, plain):
+            s.set_eps(s.eps)
+            s.step(1)
+        _same(graphed, plain)
+        np.testing.assert_array_equal(graphed.state.F0.numpy(), plain.state.F0.numpy())
+    assert graphed.graphs.takebacks > 0
+
+
+@pytest.mark.parametrize("grid_in_graph", [True, False], ids=["cpu-graphs", "gpu-like"])
+def test_blow_up_in_a_replayed_step_is_reported_like_a_plain_one(grid_in_graph):
+    graphed, plain = _pair("disk", {"dt": 0.05}, grid_in_graph)
     messages = []
     for s in (graphed, plain):
         with pytest.raises(SimulationError) as e:
