@@ -26,7 +26,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
-from sphwarp.experiments.dam_break import buchner_setup, experiment, measures, reference  # noqa: E402
+from sphwarp.analysis.dam_break import front_error, running_mean  # noqa: E402
+from sphwarp.experiments.dam_break import (  # noqa: E402
+    FRONT_T0,
+    buchner_setup,
+    experiment,
+    measures,
+    reference,
+)
 
 PLOT_SMOOTH = 0.2  # the plotted P1's running mean (the measures use a shorter one)
 SENSOR_Y = 0.2  # P1's centre / H in files that do not record it (the scene's default)
@@ -110,9 +117,10 @@ def own_column(r: dict, mm: np.ndarray) -> dict:
     the late slope dZ/dT over :data:`SLOPE_SPAN` (theirs 1.70), and the shift of the time origin
     0 <= dT <= 0.6 that makes the largest error smallest (a diagnostic only)."""
     T, Z = np.array(r["series"]["T_mm"]), np.array(r["series"]["front_Z"])
+    compared = T >= FRONT_T0  # (as the check's measures compare it)
+    err = front_error(T[compared], Z[compared], mm[:, 0], mm[:, 1], r["Z_wall"])["signed"]
     sel = (mm[:, 0] >= 0.5) & (mm[:, 0] <= T[-1])
     t_ref, z_ref = mm[sel, 0], mm[sel, 1]
-    err = (np.interp(t_ref, T, Z) - z_ref) / z_ref
     late = (T >= SLOPE_SPAN[0]) & (T <= SLOPE_SPAN[1])
     slope = float(np.polyfit(T[late], Z[late], 1)[0]) if T[-1] >= SLOPE_SPAN[1] else None
     shifts = np.arange(0.0, 0.6, 0.01)
@@ -184,8 +192,7 @@ def main(argv=None) -> int:
                 s = r["series"]
                 tau, p = np.array(s["tau"]), np.array(s["p1_raw" if "p1_raw" in s else "p1"])
                 k = max(1, int(round(PLOT_SMOOTH / np.median(np.diff(tau))))) | 1
-                smooth = np.convolve(p, np.ones(k), "same") / np.convolve(np.ones(len(p)), np.ones(k), "same")
-                b.plot(tau, smooth, style(r, p1=True), color=colours[r["resolution"]], lw=1.0)
+                b.plot(tau, running_mean(p, k), style(r, p1=True), color=colours[r["resolution"]], lw=1.0)
             b.set(xlim=(1.5, 7.3), ylim=(-0.6, 1.6), xlabel="t √(g/H)", ylabel="P / (ρ g H)")
             b.set_title(
                 f"({chr(ord('b') + i)}) sensor P1, {wall} walls, ε = 0 (running mean over {PLOT_SMOOTH:g})",

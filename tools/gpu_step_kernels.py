@@ -29,7 +29,7 @@ def profile(scene: str, device: str, steps: int) -> dict:
     results = wp.timing_end()
     per = defaultdict(lambda: [0, 0.0])
     for r in results:
-        name = r.name.split("__locals__")[-1] if "__locals__" in r.name else r.name
+        name = r.name.split("__locals__")[-1]  # (Warp's closures: the kernel's own name)
         per[name][0] += 1
         per[name][1] += r.elapsed
     rows = sorted(per.items(), key=lambda kv: -kv[1][1])

@@ -52,7 +52,7 @@ def sensor_pressure(
     return float(np.mean(np.where(total > 0.0, (w @ ps) / safe, 0.0)))
 
 
-def _smooth(p: np.ndarray, k: int) -> np.ndarray:
+def running_mean(p: np.ndarray, k: int) -> np.ndarray:
     """Running mean over ``k`` samples (k odd), shorter at the ends."""
     if k <= 1 or len(p) < k:
         return p
@@ -76,7 +76,7 @@ def pressure_landmarks(
     tau, p = np.asarray(tau, dtype=np.float64), np.asarray(p, dtype=np.float64)
     if smooth > 0.0 and len(tau) > 2:
         k = max(1, int(round(smooth / np.median(np.diff(tau))))) | 1
-        p = _smooth(p, k)
+        p = running_mean(p, k)
     out: dict = {
         "arrival": None,
         "peak1": None,
@@ -107,15 +107,18 @@ def pressure_landmarks(
 
 def front_error(T: np.ndarray, Z: np.ndarray, T_ref: np.ndarray, Z_ref: np.ndarray, Z_max: float) -> dict:
     """The front against a reference at the reference's times up to where it reaches ``Z_max``
-    (the far wall) and within the simulated span: max and mean |Z - Z_ref| / Z_ref, the number of
-    points compared, and the time the simulated front reaches Z_max (None: it did not)."""
+    (the far wall) and within the simulated span: max and mean |Z - Z_ref| / Z_ref, the signed
+    (Z - Z_ref) / Z_ref at each point compared, their number, and the time the simulated front
+    reaches Z_max (None: it did not)."""
     T, Z = np.asarray(T, dtype=np.float64), np.asarray(Z, dtype=np.float64)
     sel = (T_ref <= T[-1]) & (T_ref >= T[0]) & (Z_ref < Z_max)
-    rel = np.abs(np.interp(T_ref[sel], T, Z) - Z_ref[sel]) / Z_ref[sel]
+    signed = (np.interp(T_ref[sel], T, Z) - Z_ref[sel]) / Z_ref[sel]
+    rel = np.abs(signed)
     hit = np.nonzero(Z >= Z_max)[0]
     return {
         "max": float(rel.max()) if len(rel) else None,
         "mean": float(rel.mean()) if len(rel) else None,
+        "signed": signed,
         "points": int(sel.sum()),
         "t_wall": float(T[hit[0]]) if len(hit) else None,
     }

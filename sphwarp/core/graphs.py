@@ -13,9 +13,9 @@ moved flag.  A CUDA graph may not: in a conditional body the grid's radix sort m
 allocation, which CUDA refuses there, and anywhere in a CUDA graph a build's descriptor update
 is a copy from one static host struct shared by every grid (Warp 1.19's
 ``hash_grid_update_device``), so a replay would copy whatever grid was built last on the host,
-another simulation's included.  So on a GPU the list's moved flag stops the block instead: that
+another simulation's included.  On a GPU the list's moved flag therefore stops the block: that
 step is taken back and redone plainly (the rebuild runs from the host), and the cell sort is a
-plain step between blocks.  So the host reads five ints per block,
+plain step between blocks.  The host reads five ints per block,
 and after a failure the state is exactly the one a plain step-by-step run would have stopped at.
 
 Every pointer and scalar is baked into a graph, so one is kept per *arrangement*: the data
